@@ -1,0 +1,39 @@
+# One command per task. Each creates .venv and installs everything on first use.
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: setup demo test lint format bench clean
+
+setup: $(STAMP)
+
+# torch first, pinned to the CPU build that lies on this machine's disk: a plain `torch`
+# requirement on a fresh venv would pull a multi-GB CUDA build. pyproject.toml keeps a loose bound.
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q torch==2.13.0
+	$(BIN)/pip install -q -e ".[train,test]"
+	touch $(STAMP)
+
+demo: $(STAMP)  ## a rendered match of two random rackets, written to match.gif
+	$(BIN)/python -m sb3_tennis.video --out match.gif --episodes 3
+
+test: $(STAMP)  ## lint, then the test suite
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+format: $(STAMP)
+	$(BIN)/ruff format .
+	$(BIN)/ruff check --fix .
+
+bench: $(STAMP)  ## environment throughput
+	$(BIN)/python benchmarks/throughput.py
+
+clean:
+	rm -rf $(VENV) build *.egg-info

@@ -1,0 +1,87 @@
+"""Record a match as a GIF, for any policy.
+
+python -m sb3_tennis.video --out match.gif                      # two random rackets
+python -m sb3_tennis.video --out match.gif --policy mymod:act   # act(obs_dict) -> action_dict
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from sb3_tennis.score import episode_score
+from sb3_tennis.tennis import AGENTS, TennisParallelEnv
+
+Policy = Callable[[dict[str, np.ndarray]], dict[str, np.ndarray]]
+
+
+def random_policy(seed: int | None = None) -> Policy:
+    """A policy that moves both rackets uniformly at random in [-1, 1]."""
+    rng = np.random.default_rng(seed)
+    return lambda obs: {a: rng.uniform(-1, 1, 2).astype(np.float32) for a in obs}
+
+
+def load_policy(spec: str, seed: int | None = None) -> Policy:
+    """``"random"`` or ``"package.module:callable"`` (called with the observation dict)."""
+    if spec == "random":
+        return random_policy(seed)
+    module, sep, attr = spec.partition(":")
+    if not sep or not module or not attr:
+        raise ValueError(f"policy {spec!r} is neither 'random' nor of the form 'module:callable'")
+    policy = getattr(importlib.import_module(module), attr)
+    if not callable(policy):
+        raise ValueError(f"policy {spec!r} is not callable")
+    return policy
+
+
+def record_match(
+    path: str | Path,
+    policy: Policy | None = None,
+    seed: int = 0,
+    episodes: int = 1,
+    fps: int = 20,
+    env: TennisParallelEnv | None = None,
+) -> list[float]:
+    """Play ``episodes`` episodes with ``policy`` (random if None), write them to the GIF at
+    ``path`` and return their scores."""
+    path = Path(path)
+    if path.suffix.lower() != ".gif":
+        raise ValueError(f"video path {str(path)!r} must end in .gif")
+    env = env or TennisParallelEnv(render_mode="rgb_array")
+    if env.render_mode != "rgb_array":
+        raise ValueError(f"the env must have render_mode='rgb_array', got {env.render_mode!r}")
+    policy = policy or random_policy(seed)
+    frames, scores = [], []
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=seed if episode == 0 else None)
+        frames.append(Image.fromarray(env.render()))
+        returns = np.zeros(2)
+        while env.agents:
+            obs, rewards, _, _, _ = env.step(policy(obs))
+            returns += [rewards[a] for a in AGENTS]
+            frames.append(Image.fromarray(env.render()))
+        scores.append(episode_score(returns))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    frames[0].save(path, save_all=True, append_images=frames[1:], duration=round(1000 / fps), loop=0)
+    return scores
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    parser.add_argument("--out", default="match.gif", help="GIF to write (default: match.gif)")
+    parser.add_argument("--policy", default="random", help="'random' or 'module:callable'")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--episodes", type=int, default=1)
+    parser.add_argument("--fps", type=int, default=20)
+    args = parser.parse_args(argv)
+    scores = record_match(args.out, load_policy(args.policy, args.seed), args.seed, args.episodes, args.fps)
+    print(f"wrote {args.out}: {len(scores)} episode(s), scores {[round(s, 2) for s in scores]}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,39 @@
+import numpy as np
+import pytest
+
+from sb3_tennis import core
+from sb3_tennis.tennis import TennisParallelEnv
+
+A, B = core.AGENT_A, core.AGENT_B
+
+
+def place(env_or_courts, ball=None, rackets=None, last_hitter=None, court=0):
+    """Put bodies where a test wants them. ``ball`` is (x, y, vx, vy); ``rackets`` maps an agent
+    index to its (x, y, vx, vy)."""
+    courts = getattr(env_or_courts, "core", env_or_courts)
+    if ball is not None:
+        courts.bodies[court, 0:4] = ball
+    for agent, state in (rackets or {}).items():
+        c = core.racket_column(agent)
+        courts.bodies[court, c : c + 4] = state
+    if last_hitter is not None:
+        courts.flags[court, core.LAST_HITTER] = last_hitter
+    courts.flags[court, core.PREV_OVERLAP] = 0
+
+
+def park_rackets(env, **kw):
+    """Both rackets at rest on the floor, far from the net and from the ball's usual path."""
+    rest = float(core.RACKET_REST_Y)
+    place(env, rackets={A: (-10.0, rest, 0, 0), B: (10.0, rest, 0, 0)}, **kw)
+
+
+def act(a_b=(0.0, 0.0), a_a=(0.0, 0.0)):
+    """Action dict: racket B (player_0) and racket A (player_1)."""
+    return {"player_0": np.array(a_b, np.float32), "player_1": np.array(a_a, np.float32)}
+
+
+@pytest.fixture
+def env():
+    e = TennisParallelEnv()
+    e.reset(seed=0)
+    return e

@@ -1,0 +1,100 @@
+"""Score tracking, rendering and match recording."""
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from sb3_tennis import ScoreTracker, episode_score
+from sb3_tennis.render import HEIGHT, WIDTH, to_pixels
+from sb3_tennis.tennis import TennisParallelEnv
+from sb3_tennis.video import load_policy, record_match
+
+
+def test_episode_score_is_max_over_agents():
+    assert episode_score([0.09, -0.01]) == 0.09
+    assert episode_score([-0.01, 0.0]) == 0.0
+
+
+def test_tracker_solves_on_the_episode_the_trailing_mean_reaches_target():
+    t = ScoreTracker()
+    for _ in range(150):
+        assert not t.add(0.4)
+    assert not t.solved and t.mean == pytest.approx(0.4)
+    # 0.4 -> 0.6: the trailing mean reaches 0.5 after 50 episodes of 0.6 (episode 200).
+    hits = [t.add(0.6) for _ in range(60)]
+    assert hits.index(True) == 49
+    assert t.solved_at == 200 and t.episodes == 210
+    assert t.best_mean == pytest.approx(0.52)
+    for _ in range(100):
+        t.add(0.0)
+    assert t.solved_at == 200  # the first time is kept after a collapse
+    assert t.mean == 0.0
+
+
+def test_tracker_needs_a_full_window_and_sums_of_tenths():
+    t = ScoreTracker(window=100)
+    assert t.add(5.0) is False  # one great episode is not 100
+    t = ScoreTracker(window=10)
+    for _ in range(10):
+        t.add(sum([0.1] * 5))  # 0.5 in floats is 0.49999999999999994
+    assert t.solved_at == 10
+    with pytest.raises(ValueError, match="nan"):
+        t.add(float("nan"))
+    with pytest.raises(ValueError, match="window"):
+        ScoreTracker(window=0)
+
+
+def test_rgb_frame_shows_the_ball_where_the_state_says():
+    env = TennisParallelEnv(render_mode="rgb_array")
+    env.reset(seed=0)
+    for bx, by in [(-6.0, 4.0), (3.5, 0.0), (9.0, 7.5)]:
+        env.core.bodies[0, 0:2] = (bx, by)
+        frame = env.render()
+        assert frame.shape == (HEIGHT, WIDTH, 3) and frame.dtype == np.uint8
+        ys, xs = np.nonzero(np.all(frame == (230, 200, 20), axis=-1))
+        col, row = to_pixels(bx, by)
+        assert abs(xs.mean() - col) < 1.0 and abs(ys.mean() - row) < 1.0
+        assert xs.max() - xs.min() == pytest.approx(24, abs=2)  # diameter 1 world unit
+
+
+def test_render_modes():
+    assert TennisParallelEnv().render() is None
+    with pytest.raises(ValueError, match="'rgb'"):
+        TennisParallelEnv(render_mode="rgb")
+
+
+def test_human_render_without_display_says_so(monkeypatch):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    env = TennisParallelEnv(render_mode="rgb_array")
+    env.render_mode = "human"
+    with pytest.raises(RuntimeError, match="needs a display"):
+        env.reset(seed=0)
+
+
+def test_record_match_writes_every_frame(tmp_path):
+    path = tmp_path / "match.gif"
+    scores = record_match(path, seed=1, episodes=2)
+    assert len(scores) == 2
+    with Image.open(path) as gif:
+        assert gif.size == (WIDTH, HEIGHT)
+        n_frames = gif.n_frames
+    env = TennisParallelEnv()
+    policy = load_policy("random", seed=1)
+    expected = 0
+    for episode in range(2):
+        obs, _ = env.reset(seed=1 if episode == 0 else None)
+        expected += 1
+        while env.agents:
+            obs = env.step(policy(obs))[0]
+            expected += 1
+    assert n_frames == expected
+
+
+def test_load_policy_rejects_bad_specs():
+    with pytest.raises(ValueError, match="'nonsense'"):
+        load_policy("nonsense")
+    assert load_policy("sb3_tennis.video:random_policy") is not None
+    with pytest.raises(ValueError, match=r"\.mp4"):
+        record_match("out.mp4")
