@@ -1,8 +1,19 @@
 """sb3-tennis: the Unity ML-Agents 0.4 Tennis task in pure Python, for Stable-Baselines3."""
 
+import gymnasium
+
 from sb3_tennis import tennis_v0
 from sb3_tennis.core import TennisCourts
 from sb3_tennis.score import ScoreTracker, episode_score
 
 __version__ = "0.1.0"
 __all__ = ["ScoreTracker", "TennisCourts", "episode_score", "tennis_v0"]
+
+# The Gymnasium views, for gym.make and rl_zoo3's --gym-packages sb3_tennis. Their options are
+# gym.make kwargs. Truncation (max_cycles, 1001 steps by default) is the env's own: no TimeLimit.
+for _name, _entry in {
+    "TennisJoint-v0": "sb3_tennis.wrappers.joint:TennisJointEnv",
+    "TennisSelfPlay-v0": "sb3_tennis.wrappers.selfplay:TennisSelfPlayEnv",
+}.items():
+    if f"sb3_tennis/{_name}" not in gymnasium.registry:
+        gymnasium.register(f"sb3_tennis/{_name}", entry_point=_entry)

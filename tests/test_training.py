@@ -1,0 +1,218 @@
+"""SB3's DDPG and TD3 on every view; callbacks; the training command and its configs."""
+
+import json
+
+import numpy as np
+import pytest
+import torch as th
+import yaml
+from stable_baselines3 import DDPG, TD3
+from stable_baselines3.common.env_util import make_vec_env
+
+from sb3_tennis.callbacks import ActionNoiseCallback, TennisScoreCallback
+from sb3_tennis.config import parse_expression, read_entry, resolve
+from sb3_tennis.plot import read_scores
+from sb3_tennis.train import ENV_IDS, Setup, train, zoo_config_path
+from sb3_tennis.wrappers import FrozenPolicy, SelfPlayCallback, TennisSelfPlayEnv, TennisSharedVecEnv
+
+TINY = dict(learning_starts=50, batch_size=32, buffer_size=2000, policy_kwargs=dict(net_arch=[16]))
+
+
+def make_view(view, obs="local"):
+    if view == "shared":
+        env = TennisSharedVecEnv(2, obs=obs)
+        env.seed(0)
+        return env
+    env_id = {"joint": "sb3_tennis/TennisJoint-v0", "selfplay": "sb3_tennis/TennisSelfPlay-v0"}[view]
+    return make_vec_env(env_id, n_envs=2, seed=0, env_kwargs={"obs": obs})
+
+
+def params_equal(a, b):
+    sa, sb = a.policy.state_dict(), b.policy.state_dict()
+    return sa.keys() == sb.keys() and all(th.equal(sa[k], sb[k]) for k in sa)
+
+
+@pytest.mark.parametrize("algo", [DDPG, TD3])
+@pytest.mark.parametrize(
+    "view, obs",
+    [
+        ("shared", "local"),
+        ("shared", "full"),
+        ("joint", "local"),
+        ("selfplay", "local"),
+        ("selfplay", "full"),
+    ],
+)
+def test_learn_save_load_round_trip(tmp_path, algo, view, obs):
+    env = make_view(view, obs)
+    model = algo("MlpPolicy", env, seed=0, **TINY)
+    before = {k: v.clone() for k, v in model.policy.state_dict().items()}
+    model.learn(200)
+    assert any(not th.equal(before[k], v) for k, v in model.policy.state_dict().items())  # it trained
+    model.save(tmp_path / "m.zip")
+    loaded = algo.load(tmp_path / "m.zip", env=env)
+    assert params_equal(model, loaded)
+    obs_batch = env.reset()
+    assert np.array_equal(
+        model.predict(obs_batch, deterministic=True)[0], loaded.predict(obs_batch, deterministic=True)[0]
+    )
+    loaded.learn(100, reset_num_timesteps=False)
+    assert loaded.num_timesteps > model.num_timesteps
+
+
+def test_selfplay_opponent_stays_frozen_and_pool_grows_on_schedule():
+    env = make_vec_env(TennisSelfPlayEnv, n_envs=1, seed=0)
+    model = TD3("MlpPolicy", env, seed=0, **TINY)
+    callback = SelfPlayCallback(every=100)
+    model.learn(450, callback=callback)
+    pool = env.envs[0].unwrapped.pool
+    assert callback.snapshots == 4 and len(pool) == 4
+    first = pool.opponents[0]
+    frozen = {k: v.clone() for k, v in first.policy.state_dict().items()}
+    model.learn(300, callback=callback, reset_num_timesteps=False)
+    assert all(th.equal(frozen[k], v) for k, v in first.policy.state_dict().items())
+    assert not all(th.equal(frozen[k], v) for k, v in model.policy.state_dict().items() if k in frozen)
+    assert len(pool) == 7
+
+
+def test_opponent_with_other_spaces_is_refused(tmp_path):
+    full = TD3("MlpPolicy", make_view("selfplay", "full"), seed=0, **TINY)
+    with pytest.raises(ValueError, match=r"observes shape \(48,\).*gives \(24,\)"):
+        TennisSelfPlayEnv(opponent=full)
+    full.save(tmp_path / "full.zip")
+    assert TennisSelfPlayEnv(opponent=str(tmp_path / "full.zip"), obs="full").pool.opponents
+    (tmp_path / "broken.zip").write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="broken.zip"):
+        FrozenPolicy.load(tmp_path / "broken.zip")
+
+
+def drive_callback(callback, model, infos_per_step):
+    callback.init_callback(model)
+    callback.on_training_start({}, {})
+    results = []
+    for infos in infos_per_step:
+        callback.update_locals({"infos": infos})
+        results.append(callback.on_step())
+    callback.on_training_end()
+    return results
+
+
+def test_score_callback_logs_the_max_over_agents_and_stops_when_solved(tmp_path):
+    model = DDPG("MlpPolicy", make_view("joint"), **TINY)
+    model.set_logger(
+        __import__("stable_baselines3.common.logger", fromlist=["configure"]).configure(None, [])
+    )
+    cb = TennisScoreCallback(window=3, target=0.5, csv_path=tmp_path / "s.csv")
+    scripted = [0.1, 0.9, 0.2, 0.6, 0.7, 0.0]  # trailing means: -, -, 0.4, 0.567 -> solved at 4
+    steps = [[{}, {"episode_score": s, "episode_returns": np.array([s, -0.01])}] for s in scripted]
+    results = drive_callback(cb, model, steps)
+    assert results == [True, True, True, False, False, False]
+    assert cb.solved_at == 4
+    assert model.logger.name_to_value["tennis/score"] == 0.0
+    assert model.logger.name_to_value["tennis/solved_at_episode"] == 4
+    cols = read_scores(tmp_path / "s.csv")
+    assert cols["score"] == scripted and cols["episode"] == [1, 2, 3, 4, 5, 6]
+    assert cols["steps"] == [2, 4, 6, 8, 10, 12]  # env steps: 2 courts per step
+
+
+def test_action_noise_callback_installs_course_noise_and_decays_it():
+    env = make_view("shared")
+    model = DDPG("MlpPolicy", env, **TINY)
+    cb = ActionNoiseCallback(sigma=0.4, theta=0.15, dt=1.0, final_sigma=0.1, decay_steps=100)
+    model.learn(200, callback=cb)
+    noise = model.action_noise
+    assert len(noise.noises) == env.num_envs
+    assert noise.noises[0]._dt == 1.0 and noise.noises[0]._theta == 0.15
+    assert np.allclose(noise.noises[0]._sigma, 0.1)
+    with pytest.raises(ValueError, match="'pink'"):
+        ActionNoiseCallback(noise_type="pink")
+
+
+def test_parse_expression_is_safe():
+    assert parse_expression("dict(net_arch=[256, 128], activation_fn=nn.Tanh)") == {
+        "net_arch": [256, 128],
+        "activation_fn": th.nn.Tanh,
+    }
+    assert parse_expression("dict(net_arch=dict(pi=[64], qf=[400, 300]))")["net_arch"]["qf"] == [400, 300]
+    for bad in ["__import__('os').system('true')", "dict(a=open('x'))", "nn.Module", "[1, 2"]:
+        with pytest.raises(ValueError, match="cannot"):
+            parse_expression(bad)
+
+
+def test_resolve_rejects_unknown_keys_and_reads_schedules():
+    with pytest.raises(
+        ValueError, match=r"unknown hyperparameter\(s\) \['learning_rat'\].*accepted: .*learning_rate"
+    ):
+        resolve({"learning_rat": 1e-3}, TD3)
+    hp = resolve(
+        {
+            "learning_rate": "lin_0.002",
+            "noise_type": "normal",
+            "noise_std": 0.3,
+            "n_timesteps": 1e5,
+            "train_freq": [1, "episode"],
+        },
+        TD3,
+    )
+    assert hp.algo_kwargs["learning_rate"](0.5) == pytest.approx(0.001)
+    assert hp.algo_kwargs["train_freq"] == (1, "episode") and hp.n_timesteps == 100_000
+    assert np.allclose(hp.algo_kwargs["action_noise"]._sigma, 0.3)
+
+
+@pytest.mark.parametrize("algo", ["ddpg", "td3"])
+def test_every_zoo_entry_resolves(algo):
+    entries = yaml.safe_load(zoo_config_path(algo).read_text())
+    assert set(ENV_IDS.values()) <= set(entries)
+    for name in entries:
+        resolve(read_entry(zoo_config_path(algo), name)[1], DDPG if algo == "ddpg" else TD3)
+
+
+def tiny_config(tmp_path, file="tiny.yml", **extra):
+    entry = {
+        "learning_starts": 50,
+        "batch_size": 32,
+        "buffer_size": 5000,
+        "gradient_steps": 1,
+        "policy_kwargs": "dict(net_arch=[16])",
+        **extra,
+    }
+    path = tmp_path / file
+    path.write_text(yaml.safe_dump({"tiny": entry}))
+    return f"{path}:tiny"
+
+
+@pytest.mark.parametrize("view", ["shared", "selfplay", "independent", "joint"])
+def test_training_command_writes_every_file_and_resumes(tmp_path, view):
+    out = tmp_path / "run"
+    setup = Setup(view=view, algo="td3", config=tiny_config(tmp_path), total_timesteps=400, phase_steps=100)
+    summary = train(setup, out, progress_bar=False, verbose=0)
+    models = ["model_player_0.zip", "model_player_1.zip"] if view == "independent" else ["model.zip"]
+    for name in [*models, "scores.csv", "scores.png", "run.yml", "checkpoint/state.json"]:
+        assert (out / name).is_file(), name
+    assert any((out / "tb").rglob("events.out.tfevents*"))
+    cols = read_scores(out / "scores.csv")
+    assert cols["episode"] == list(range(1, summary["episodes"] + 1))
+    assert summary["timesteps"] >= 400
+    state = json.loads((out / "checkpoint/state.json").read_text())
+    resumed = train(Setup(total_timesteps=800), resume=out, progress_bar=False, verbose=0)
+    assert resumed["timesteps"] >= 800 and resumed["episodes"] > summary["episodes"]
+    assert resumed["env_steps"] > state["env_steps"]
+    cols = read_scores(out / "scores.csv")
+    assert cols["episode"] == list(range(1, resumed["episodes"] + 1))
+    assert cols["steps"] == sorted(cols["steps"])  # the step count continues
+
+
+def test_training_command_refuses_bad_input_before_training(tmp_path):
+    for setup, match in [
+        (Setup(view="central"), r"unknown view 'central'.*'shared'"),
+        (Setup(algo="ppo2"), r"unknown algo 'ppo2'.*'ddpg'"),
+        (Setup(obs="global"), r"unknown obs 'global'"),
+        (Setup(config=tiny_config(tmp_path, "bad.yml", learning_rat=1.0)), r"\['learning_rat'\]"),
+        (Setup(config=f"{tmp_path}/nope.yml"), r"nope.yml.*does not exist"),
+        (Setup(config=tiny_config(tmp_path).replace(":tiny", ":other")), r"no entry 'other'.*\['tiny'\]"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            train(setup, tmp_path / "run", progress_bar=False)
+        assert not (tmp_path / "run" / "scores.csv").exists()
+    with pytest.raises(ValueError, match="holds no run"):
+        train(Setup(), resume=tmp_path, progress_bar=False)

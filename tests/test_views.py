@@ -1,0 +1,190 @@
+"""The single-agent views agree with the environment, row by row."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from stable_baselines3.common.env_checker import check_env
+from stable_baselines3.common.env_util import make_vec_env
+
+import sb3_tennis  # noqa: F401  (registers the Gymnasium views)
+from sb3_tennis.tennis import AGENTS, TennisParallelEnv
+from sb3_tennis.wrappers import (
+    OpponentPool,
+    TennisJointEnv,
+    TennisSelfPlayEnv,
+    TennisSharedVecEnv,
+    full_observations,
+)
+from sb3_tennis.wrappers.common import MIRROR_SIGNS
+
+
+def env_obs(obs):
+    return np.stack([obs[a] for a in AGENTS])
+
+
+def test_shared_rows_agree_with_the_env_across_auto_resets():
+    n, seed = 3, 7
+    vec = TennisSharedVecEnv(n)
+    vec.seed(seed)
+    rows = vec.reset()
+    singles = [TennisParallelEnv() for _ in range(n)]
+    obs = [env_obs(e.reset(seed=seed + i)[0]) for i, e in enumerate(singles)]
+    rng = np.random.default_rng(0)
+    episodes = 0
+    for _ in range(200):
+        for i in range(n):
+            assert np.array_equal(rows[2 * i : 2 * i + 2], obs[i])
+        actions = rng.uniform(-1, 1, (2 * n, 2)).astype(np.float32)
+        rows, rewards, dones, infos = vec.step(actions)
+        for i, e in enumerate(singles):
+            o, r, te, tr, _ = e.step({a: actions[2 * i + k] for k, a in enumerate(AGENTS)})
+            assert np.array_equal(rewards[2 * i : 2 * i + 2], np.float32([r[a] for a in AGENTS]))
+            done = te["player_0"] or tr["player_0"]
+            assert dones[2 * i] == dones[2 * i + 1] == done
+            if done:
+                episodes += 1
+                for k in (0, 1):
+                    assert np.array_equal(infos[2 * i + k]["terminal_observation"], env_obs(o)[k])
+                assert infos[2 * i]["episode_score"] == max(e.core.final_returns[0])
+                assert "episode_score" not in infos[2 * i + 1]  # one court, one episode
+                o = e.reset()[0]
+            obs[i] = env_obs(o)
+    assert episodes > 2 * n
+
+
+def test_full_observations_express_the_other_racket_in_my_frame():
+    env = TennisParallelEnv()
+    obs = env_obs(env.reset(seed=0)[0])
+    full = full_observations(obs)
+    assert full.shape == (2, 48)
+    x_b, x_a = env.core.racket(0)[0], env.core.racket(1)[0]
+    # Newest frame of the other racket, slot 0: its x in my frame (m = -1 for B, +1 for A).
+    assert full[0, 24 + 16] == -x_a and full[1, 24 + 16] == x_b
+    assert np.array_equal(full[0, 24:], obs[1] * MIRROR_SIGNS)
+    vec = TennisSharedVecEnv(1, obs="full")
+    vec.seed(0)
+    assert np.array_equal(vec.reset(), full)
+
+
+@pytest.mark.parametrize("max_cycles", [3])
+def test_truncation_survives_every_view(max_cycles):
+    vec = TennisSharedVecEnv(2, max_cycles=max_cycles)
+    vec.reset()
+    for _step in range(max_cycles):
+        _, _, dones, infos = vec.step(np.zeros((4, 2)))
+    assert dones.all() and all(info["TimeLimit.truncated"] for info in infos)
+    for env_id in ("sb3_tennis/TennisJoint-v0", "sb3_tennis/TennisSelfPlay-v0"):
+        vec = make_vec_env(env_id, n_envs=2, env_kwargs={"max_cycles": max_cycles})
+        vec.reset()
+        action = np.zeros((2, *vec.action_space.shape))
+        for _ in range(max_cycles):
+            _, _, dones, infos = vec.step(action)
+        assert dones.all() and all(info["TimeLimit.truncated"] for info in infos), env_id
+        assert all("episode_score" in info for info in infos)
+    # And a real termination is not a time-out.
+    vec = TennisSharedVecEnv(1)
+    vec.reset()
+    vec.courts.bodies[0, 0:4] = (3.0, -2.7, 0.0, -5.0)
+    _, _, dones, infos = vec.step(np.zeros((2, 2)))
+    assert dones.all() and not infos[0]["TimeLimit.truncated"]
+
+
+def test_joint_view_agrees_with_the_env():
+    joint, env = TennisJointEnv(), TennisParallelEnv()
+    obs_j, _ = joint.reset(seed=3)
+    obs_e = env_obs(env.reset(seed=3)[0])
+    assert joint.observation_space.shape == (48,) and joint.action_space.shape == (4,)
+    rng = np.random.default_rng(1)
+    while True:
+        assert np.array_equal(obs_j, obs_e.reshape(-1))
+        action = rng.uniform(-1, 1, 4).astype(np.float32)
+        obs_j, reward, te_j, tr_j, info = joint.step(action)
+        o, r, te, tr, _ = env.step({"player_0": action[:2], "player_1": action[2:]})
+        obs_e = env_obs(o)
+        assert info["rewards"].tolist() == [r["player_0"], r["player_1"]]
+        assert reward == r["player_0"] + r["player_1"]
+        if te_j or tr_j:
+            assert (te_j, tr_j) == (te["player_0"], tr["player_0"])
+            assert info["episode_score"] == max(env.core.final_returns[0])
+            break
+    assert joint.agent_split["observations"] == [slice(0, 24), slice(24, 48)]
+    assert TennisJointEnv(obs="full").observation_space.shape == (96,)
+
+
+def test_selfplay_view_plays_the_opponent_on_the_other_side():
+    calls = []
+
+    def opponent(obs):
+        calls.append(obs.copy())
+        return np.array([1.0, 0.0], np.float32)  # always towards the net
+
+    sp = TennisSelfPlayEnv(opponent=opponent)
+    env = TennisParallelEnv()
+    for episode, seed in enumerate([5, None, None]):
+        obs, info = sp.reset(seed=seed)
+        o = env_obs(env.reset(seed=seed)[0])
+        side = episode % 2  # alternate: player_0 first
+        assert info["side"] == AGENTS[side]
+        assert np.array_equal(obs, o[side])
+        action = np.array([-0.5, 0.0], np.float32)
+        for _ in range(4):
+            calls.clear()
+            obs, reward, *_ = sp.step(action)
+            assert np.array_equal(calls[0], o[1 - side])  # the opponent sees its own frame
+            joint = {AGENTS[side]: action, AGENTS[1 - side]: np.array([1.0, 0.0])}
+            res = env.step(joint)
+            o = env_obs(res[0])
+            assert np.array_equal(obs, o[side]) and reward == res[1][AGENTS[side]]
+
+
+def test_selfplay_without_opponent_plays_a_random_racket_and_is_deterministic():
+    a, b = gym.make("sb3_tennis/TennisSelfPlay-v0"), gym.make("sb3_tennis/TennisSelfPlay-v0")
+    oa, ob = a.reset(seed=1)[0], b.reset(seed=1)[0]
+    start = a.unwrapped.courts.racket(1)[0]  # player_0 learns first: the opponent is player_1
+    for _ in range(10):
+        oa, ob = a.step(np.zeros(2))[0], b.step(np.zeros(2))[0]
+        assert np.array_equal(oa, ob)
+    assert a.unwrapped.courts.racket(1)[0] != start  # the random opponent moved
+
+
+@pytest.mark.parametrize("env_id", ["sb3_tennis/TennisJoint-v0", "sb3_tennis/TennisSelfPlay-v0"])
+@pytest.mark.parametrize("obs", ["local", "full"])
+def test_checkers_pass_on_the_registered_views(env_id, obs):
+    from gymnasium.utils.env_checker import check_env as gym_check_env
+
+    env = gym.make(env_id, obs=obs)
+    check_env(env.unwrapped)
+    gym_check_env(env.unwrapped)
+
+
+def test_pool_sampling_rules():
+    rng = np.random.default_rng(0)
+    pool = OpponentPool(max_size=3, sampling="latest")
+    assert pool.sample(rng) is None
+    for k in range(5):
+        pool.add(k)
+    assert pool.opponents == [2, 3, 4] and pool.sample(rng) == 4
+    pool.sampling = "uniform"
+    assert {pool.sample(rng) for _ in range(200)} == {2, 3, 4}
+    pool = OpponentPool(max_size=10, sampling="mix", latest_prob=0.5)
+    for k in range(10):
+        pool.add(k)
+    draws = [pool.sample(rng) for _ in range(2000)]
+    assert 0.5 < draws.count(9) / 2000 < 0.6  # 0.5 + 0.5 / 10
+    with pytest.raises(ValueError, match="'best'"):
+        OpponentPool(sampling="best")
+
+
+def test_bad_view_arguments():
+    with pytest.raises(ValueError, match="'global'"):
+        TennisSharedVecEnv(obs="global")
+    with pytest.raises(ValueError, match="'left'"):
+        TennisSelfPlayEnv(side="left")
+    with pytest.raises(ValueError, match=r"not callable|neither"):
+        TennisSelfPlayEnv(opponent=42)
+    with pytest.raises(ValueError, match=r"shape \(5, 2\), expected \(4, 2\)"):
+        TennisSharedVecEnv(2).step(np.zeros((5, 2)))
+    with pytest.raises(ValueError, match=r"expected \(4,\)"):
+        env = TennisJointEnv()
+        env.reset(seed=0)
+        env.step(np.zeros(2))

@@ -1,0 +1,228 @@
+"""One racket learns, the other is a frozen opponent: self-play views, opponent pools, snapshots."""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.callbacks import BaseCallback
+
+from sb3_tennis.tennis import AGENTS
+from sb3_tennis.wrappers.common import agent_observations, obs_size
+from sb3_tennis.wrappers.court_env import CourtEnv
+
+Opponent = Callable[[np.ndarray], np.ndarray]  # its own observation -> its (2,) action
+SIDES = ("alternate", "random", *AGENTS)
+SAMPLING = ("latest", "uniform", "mix")
+
+
+class FrozenPolicy:
+    """A frozen copy of an SB3 policy, acting deterministically: its parameters never change,
+    whatever the model it was copied from does next."""
+
+    def __init__(self, policy: Any) -> None:
+        self.policy = copy.deepcopy(policy).to("cpu")
+        self.policy.set_training_mode(False)
+        for p in self.policy.parameters():
+            p.requires_grad_(False)
+        self.observation_space = self.policy.observation_space
+        self.action_space = self.policy.action_space
+
+    @classmethod
+    def from_model(cls, model: Any) -> FrozenPolicy:
+        return cls(model.policy)
+
+    @classmethod
+    def load(cls, path: str | Path) -> FrozenPolicy:
+        """The policy of a model saved with SB3's ``save`` (any algorithm)."""
+        from stable_baselines3.common.save_util import load_from_zip_file
+
+        try:
+            data, params, _ = load_from_zip_file(path, device="cpu")
+            policy = data["policy_class"](
+                data["observation_space"],
+                data["action_space"],
+                lambda _: 0.0,
+                **data.get("policy_kwargs", {}),
+            )
+            policy.load_state_dict(params["policy"])
+        except Exception as e:  # a missing, truncated or foreign file
+            raise ValueError(f"cannot load an SB3 policy from {str(path)!r}: {e}") from e
+        return cls(policy)
+
+    @th.no_grad()
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return self.policy.predict(obs, deterministic=True)[0]
+
+
+class OpponentPool:
+    """Snapshots of past learners to play against.
+
+    Sampling rule, once per episode: ``"latest"`` always the newest snapshot; ``"uniform"`` any
+    snapshot with equal probability; ``"mix"`` the newest with probability ``latest_prob``, else
+    uniform over the pool. The pool keeps the ``max_size`` newest snapshots. While it is empty,
+    :meth:`sample` returns None (the self-play env then plays a uniformly random racket).
+    """
+
+    def __init__(self, max_size: int = 20, sampling: str = "mix", latest_prob: float = 0.5) -> None:
+        if sampling not in SAMPLING:
+            raise ValueError(f"unknown sampling={sampling!r}; expected one of {list(SAMPLING)}")
+        if int(max_size) != max_size or max_size < 1:
+            raise ValueError(f"max_size must be a positive integer, got {max_size!r}")
+        if not 0.0 <= latest_prob <= 1.0:
+            raise ValueError(f"latest_prob must be in [0, 1], got {latest_prob!r}")
+        self.max_size, self.sampling, self.latest_prob = int(max_size), sampling, float(latest_prob)
+        self.opponents: list[Opponent] = []
+
+    def __len__(self) -> int:
+        return len(self.opponents)
+
+    def add(self, opponent: Opponent) -> None:
+        self.opponents.append(opponent)
+        del self.opponents[: -self.max_size]
+
+    def sample(self, rng: np.random.Generator) -> Opponent | None:
+        if not self.opponents:
+            return None
+        if self.sampling == "latest" or (self.sampling == "mix" and rng.random() < self.latest_prob):
+            return self.opponents[-1]
+        return self.opponents[int(rng.integers(len(self.opponents)))]
+
+
+def as_opponent(opponent: Any, obs_dim: int) -> Opponent:
+    """An SB3 model, a saved model's path, or a callable, checked against the view's spaces."""
+    if isinstance(opponent, (str, Path)):
+        opponent = FrozenPolicy.load(opponent)
+    elif hasattr(opponent, "policy") and hasattr(opponent, "predict"):  # an SB3 model
+        opponent = FrozenPolicy.from_model(opponent)
+    if not callable(opponent):
+        raise ValueError(f"opponent {opponent!r} is neither an SB3 model, a model path nor a callable")
+    obs_space, act_space = (
+        getattr(opponent, "observation_space", None),
+        getattr(opponent, "action_space", None),
+    )
+    if obs_space is not None and obs_space.shape != (obs_dim,):
+        raise ValueError(f"opponent observes shape {obs_space.shape}, but this view gives ({obs_dim},)")
+    if act_space is not None and act_space.shape != (2,):
+        raise ValueError(f"opponent acts with shape {act_space.shape}, but a racket takes (2,)")
+    return opponent
+
+
+class TennisSelfPlayEnv(CourtEnv):
+    """Self-play: a Gymnasium env for one racket; the other is driven by a frozen opponent.
+
+    - Observation: the learner's racket's 24 floats in its mirrored frame (48 with ``obs="full"``:
+      own, then the other racket's in this racket's frame). Action: its 2 floats. Reward: its own.
+    - ``side``: which racket learns: ``"alternate"`` (player_0, player_1, ... per episode, the
+      default: one model learns to play both sides), ``"random"``, or a fixed ``"player_0"`` /
+      ``"player_1"``. ``info["side"]`` names it.
+    - The opponent, drawn from the pool once per episode (:class:`OpponentPool`): an SB3 model,
+      a saved model's path or any callable ``obs -> action`` given as ``opponent`` goes in first;
+      :class:`SelfPlayCallback` adds snapshots of the learner. With an empty pool the opponent is a
+      uniformly random racket (so ``gym.make`` and rl_zoo3 can create this env with no arguments).
+    - On the last step ``info`` holds the episode's Tennis score (max over both rackets).
+
+    Registered as ``sb3_tennis/TennisSelfPlay-v0``; its arguments are ``gym.make`` kwargs.
+    """
+
+    def __init__(
+        self,
+        opponent: Any = None,
+        side: str = "alternate",
+        obs: str = "local",
+        pool_size: int = 20,
+        sampling: str = "mix",
+        latest_prob: float = 0.5,
+        max_cycles: int = 1001,
+        observe_ball_velocity: bool = False,
+        render_mode: str | None = None,
+    ) -> None:
+        super().__init__(obs, max_cycles, observe_ball_velocity, render_mode)
+        if side not in SIDES:
+            raise ValueError(f"unknown side={side!r}; expected one of {list(SIDES)}")
+        self.side_rule = side
+        dim = obs_size(obs)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (dim,), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.pool = OpponentPool(pool_size, sampling, latest_prob)
+        if opponent is not None:
+            self.add_opponent(opponent)
+        self.side = 0
+        self.episodes = -1  # since the last seeded reset: "alternate" starts with player_0
+        self.opponent: Opponent | None = None
+        self._obs: np.ndarray | None = None
+
+    def add_opponent(self, opponent: Any) -> None:
+        """Put an opponent (SB3 model, path or callable) in the pool."""
+        self.pool.add(as_opponent(opponent, self.observation_space.shape[0]))
+
+    def set_opponent(self, opponent: Any) -> None:
+        """Play only against ``opponent`` from now on, starting with the current episode."""
+        self.pool.opponents.clear()
+        self.add_opponent(opponent)
+        self.opponent = self.pool.opponents[-1]
+
+    def _choose_side(self) -> int:
+        if self.side_rule == "alternate":
+            return self.episodes % 2
+        if self.side_rule == "random":
+            return int(self.np_random.integers(2))
+        return AGENTS.index(self.side_rule)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        obs = self._serve(seed)
+        self.episodes = 0 if seed is not None else self.episodes + 1
+        self.side = self._choose_side()
+        self.opponent = self.pool.sample(self.np_random)
+        self._obs = agent_observations(obs, self.obs_mode)
+        return self._obs[self.side].copy(), {"side": AGENTS[self.side]}
+
+    def _opponent_action(self, obs: np.ndarray) -> np.ndarray:
+        if self.opponent is None:
+            return self.np_random.uniform(-1.0, 1.0, 2)
+        return np.asarray(self.opponent(obs), dtype=np.float32).reshape(2)
+
+    def step(self, action: np.ndarray):
+        if self._obs is None:
+            raise RuntimeError("step() called before reset()")
+        action = np.asarray(action, dtype=np.float32)
+        if action.shape != (2,):
+            raise ValueError(f"action has shape {action.shape}, expected (2,): {action.tolist()}")
+        actions = np.empty((2, 2), np.float32)
+        actions[self.side] = action
+        actions[1 - self.side] = self._opponent_action(self._obs[1 - self.side])
+        obs, rewards, terminated, truncated, info = self._step_court(actions)
+        self._obs = agent_observations(obs, self.obs_mode)
+        info["side"] = AGENTS[self.side]
+        return self._obs[self.side].copy(), float(rewards[self.side]), terminated, truncated, info
+
+
+class SelfPlayCallback(BaseCallback):
+    """Every ``every`` steps, put a frozen snapshot of the learner into the pool of each
+    self-play env (``env_method("add_opponent", ...)``), so that it plays its past selves.
+
+    Name it in a zoo config as ``callback: - sb3_tennis.wrappers.selfplay.SelfPlayCallback:
+    {every: 5000}``. ``snapshots`` counts the snapshots taken.
+    """
+
+    def __init__(self, every: int = 10_000, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        if int(every) != every or every < 1:
+            raise ValueError(f"every must be a positive integer, got {every!r}")
+        self.every = int(every)
+        self.snapshots = 0
+        self._next = self.every
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next:
+            self._next += self.every
+            self.snapshots += 1
+            self.training_env.env_method("add_opponent", FrozenPolicy.from_model(self.model))
+            if self.verbose:
+                print(f"self-play: snapshot {self.snapshots} at step {self.num_timesteps}")
+        return True

@@ -1,0 +1,89 @@
+# DDPG on the Tennis views, in rl-baselines3-zoo's schema (entries keyed by env id).
+# Read by `python -m sb3_tennis.train` and by rl_zoo3 itself (--conf-file zoo_configs/ddpg.yml).
+# Exploration: the course code's Ornstein-Uhlenbeck noise at dt = 1, installed by a callback
+# (rl_zoo3's noise_type: ornstein-uhlenbeck has SB3's dt = 0.01, which barely explores here).
+
+sb3_tennis/TennisShared-v0:
+  n_timesteps: !!float 2e6
+  env_kwargs: {n_courts: 4}
+  gradient_steps: 4
+  policy: MlpPolicy
+  learning_rate: !!float 1e-3
+  buffer_size: 200000
+  batch_size: 256
+  tau: 0.005
+  gamma: 0.99
+  train_freq: 1
+  learning_starts: 1000
+  policy_kwargs: "dict(net_arch=[128, 128])"
+  callback:
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: ornstein-uhlenbeck, sigma: 0.2, theta: 0.15, dt: 1.0}
+
+sb3_tennis/TennisSelfPlay-v0:
+  n_timesteps: !!float 2e6
+  n_envs: 4
+  gradient_steps: 2
+  policy: MlpPolicy
+  learning_rate: !!float 1e-3
+  buffer_size: 200000
+  batch_size: 256
+  tau: 0.005
+  gamma: 0.99
+  train_freq: 1
+  learning_starts: 1000
+  policy_kwargs: "dict(net_arch=[128, 128])"
+  callback:
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: ornstein-uhlenbeck, sigma: 0.2, theta: 0.15, dt: 1.0}
+    - sb3_tennis.wrappers.selfplay.SelfPlayCallback: {every: 10000}
+
+sb3_tennis/TennisIndependent-v0:
+  n_timesteps: !!float 2e6
+  gradient_steps: 1
+  policy: MlpPolicy
+  learning_rate: !!float 1e-3
+  buffer_size: 200000
+  batch_size: 256
+  tau: 0.005
+  gamma: 0.99
+  train_freq: 1
+  learning_starts: 1000
+  policy_kwargs: "dict(net_arch=[128, 128])"
+  callback:
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: ornstein-uhlenbeck, sigma: 0.2, theta: 0.15, dt: 1.0}
+
+sb3_tennis/TennisJoint-v0:
+  n_timesteps: !!float 2e6
+  n_envs: 4
+  gradient_steps: 2
+  policy: MlpPolicy
+  learning_rate: !!float 1e-3
+  buffer_size: 200000
+  batch_size: 256
+  tau: 0.005
+  gamma: 0.99
+  train_freq: 1
+  learning_starts: 1000
+  policy_kwargs: "dict(net_arch=[128, 128])"
+  callback:
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: ornstein-uhlenbeck, sigma: 0.2, theta: 0.15, dt: 1.0}
+
+# The seed report's own configuration (two DDPG agents, Udacity's ddpg-bipedal code):
+# actor 24-256-128-2 (tanh), critic (24+2)-256-128-1, learning rates 1e-4 / 1e-4, batch 128,
+# buffer 1e5, gamma 0.99, tau 1e-3, OU noise theta 0.2 sigma 0.15 (dt 1), one update per step.
+# Not reproduced exactly by SB3: the report clips the critic's gradient norm at 1 (SB3's DDPG does
+# not clip), initialises layers with the course's fan-in uniform scheme, and concatenates the action
+# at the critic's first layer as SB3 does (24+2 in), so that part matches.
+seed-report:
+  n_timesteps: !!float 2e6
+  policy: MlpPolicy
+  learning_rate: !!float 1e-4
+  buffer_size: 100000
+  batch_size: 128
+  tau: 0.001
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 1
+  learning_starts: 128
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 128], qf=[256, 128]))"
+  callback:
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: ornstein-uhlenbeck, sigma: 0.15, theta: 0.2, dt: 1.0}

@@ -1,0 +1,68 @@
+# TD3 on the Tennis views, in rl-baselines3-zoo's schema (entries keyed by env id).
+# Read by `python -m sb3_tennis.train` and by rl_zoo3 itself (--conf-file zoo_configs/td3.yml).
+# Exploration: the course code's Ornstein-Uhlenbeck noise at dt = 1, installed by a callback
+# (rl_zoo3's noise_type: ornstein-uhlenbeck has SB3's dt = 0.01, which barely explores here).
+
+sb3_tennis/TennisShared-v0:
+  n_timesteps: !!float 2e6
+  env_kwargs: {n_courts: 4}
+  gradient_steps: 4
+  policy: MlpPolicy
+  learning_rate: !!float 1e-3
+  buffer_size: 200000
+  batch_size: 256
+  tau: 0.005
+  gamma: 0.99
+  train_freq: 1
+  learning_starts: 1000
+  policy_kwargs: "dict(net_arch=[128, 128])"
+  callback:
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: ornstein-uhlenbeck, sigma: 0.2, theta: 0.15, dt: 1.0}
+
+sb3_tennis/TennisSelfPlay-v0:
+  n_timesteps: !!float 2e6
+  n_envs: 4
+  gradient_steps: 2
+  policy: MlpPolicy
+  learning_rate: !!float 1e-3
+  buffer_size: 200000
+  batch_size: 256
+  tau: 0.005
+  gamma: 0.99
+  train_freq: 1
+  learning_starts: 1000
+  policy_kwargs: "dict(net_arch=[128, 128])"
+  callback:
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: ornstein-uhlenbeck, sigma: 0.2, theta: 0.15, dt: 1.0}
+    - sb3_tennis.wrappers.selfplay.SelfPlayCallback: {every: 10000}
+
+sb3_tennis/TennisIndependent-v0:
+  n_timesteps: !!float 2e6
+  gradient_steps: 1
+  policy: MlpPolicy
+  learning_rate: !!float 1e-3
+  buffer_size: 200000
+  batch_size: 256
+  tau: 0.005
+  gamma: 0.99
+  train_freq: 1
+  learning_starts: 1000
+  policy_kwargs: "dict(net_arch=[128, 128])"
+  callback:
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: ornstein-uhlenbeck, sigma: 0.2, theta: 0.15, dt: 1.0}
+
+sb3_tennis/TennisJoint-v0:
+  n_timesteps: !!float 2e6
+  n_envs: 4
+  gradient_steps: 2
+  policy: MlpPolicy
+  learning_rate: !!float 1e-3
+  buffer_size: 200000
+  batch_size: 256
+  tau: 0.005
+  gamma: 0.99
+  train_freq: 1
+  learning_starts: 1000
+  policy_kwargs: "dict(net_arch=[128, 128])"
+  callback:
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: ornstein-uhlenbeck, sigma: 0.2, theta: 0.15, dt: 1.0}
