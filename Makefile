@@ -4,7 +4,9 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test lint format bench clean
+RUN ?= runs/default
+
+.PHONY: setup train demo test lint format bench clean
 
 setup: $(STAMP)
 
@@ -16,6 +18,10 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install -q torch==2.13.0
 	$(BIN)/pip install -q -e ".[train,test]"
 	touch $(STAMP)
+
+train: $(STAMP)  ## the default setup until solved: model, scores.csv/png, TensorBoard, a GIF, in $(RUN)
+	$(BIN)/python -m sb3_tennis.train --out $(RUN)
+	$(BIN)/python -m sb3_tennis.evaluate $(RUN) --video $(RUN)/match.gif --video-steps 300
 
 demo: $(STAMP)  ## a rendered match of two random rackets, written to match.gif
 	$(BIN)/python -m sb3_tennis.video --out match.gif --episodes 3

@@ -46,9 +46,11 @@ def record_match(
     episodes: int = 1,
     fps: int = 20,
     env: TennisParallelEnv | None = None,
+    max_steps: int | None = None,
 ) -> list[float]:
     """Play ``episodes`` episodes with ``policy`` (random if None), write them to the GIF at
-    ``path`` and return their scores."""
+    ``path`` and return their scores. ``max_steps`` cuts each episode short (for small GIFs); the
+    score is then that of the part played."""
     path = Path(path)
     if path.suffix.lower() != ".gif":
         raise ValueError(f"video path {str(path)!r} must end in .gif")
@@ -61,7 +63,9 @@ def record_match(
         obs, _ = env.reset(seed=seed if episode == 0 else None)
         frames.append(Image.fromarray(env.render()))
         returns = np.zeros(2)
-        while env.agents:
+        steps = 0
+        while env.agents and (max_steps is None or steps < max_steps):
+            steps += 1
             obs, rewards, _, _, _ = env.step(policy(obs))
             returns += [rewards[a] for a in AGENTS]
             frames.append(Image.fromarray(env.render()))
@@ -78,8 +82,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--episodes", type=int, default=1)
     parser.add_argument("--fps", type=int, default=20)
+    parser.add_argument("--max-steps", type=int, default=None, help="cut each episode after this many steps")
     args = parser.parse_args(argv)
-    scores = record_match(args.out, load_policy(args.policy, args.seed), args.seed, args.episodes, args.fps)
+    policy = load_policy(args.policy, args.seed)
+    scores = record_match(args.out, policy, args.seed, args.episodes, args.fps, max_steps=args.max_steps)
     print(f"wrote {args.out}: {len(scores)} episode(s), scores {[round(s, 2) for s in scores]}")
 
 

@@ -216,3 +216,41 @@ def test_training_command_refuses_bad_input_before_training(tmp_path):
         assert not (tmp_path / "run" / "scores.csv").exists()
     with pytest.raises(ValueError, match="holds no run"):
         train(Setup(), resume=tmp_path, progress_bar=False)
+
+
+@pytest.mark.parametrize("view", ["shared", "joint", "independent"])
+def test_evaluate_plays_the_trained_policies(tmp_path, view):
+    from sb3_tennis.evaluate import dict_policy, evaluate, load_court_policy, main
+    from sb3_tennis.score import episode_score
+    from sb3_tennis.tennis import AGENTS, TennisParallelEnv
+
+    out = tmp_path / "run"
+    train(Setup(view=view, algo="ddpg", config=tiny_config(tmp_path), total_timesteps=300, phase_steps=100),
+          out, progress_bar=False, verbose=0)  # fmt: skip
+    policy = load_court_policy(out)
+    scores = evaluate(policy, episodes=3, seed=40)
+    by_hand = []
+    for i in range(3):  # the same episodes, one at a time, through the PettingZoo env
+        env, act = TennisParallelEnv(), dict_policy(policy)
+        obs, _ = env.reset(seed=40 + i)
+        returns = np.zeros(2)
+        while env.agents:
+            obs, rewards, *_ = env.step(act(obs))
+            returns += [rewards[a] for a in AGENTS]
+        by_hand.append(episode_score(returns))
+    assert scores == pytest.approx(by_hand)
+    if view == "joint":
+        main(
+            [
+                str(out / "model.zip"),
+                "--episodes",
+                "2",
+                "--video",
+                str(tmp_path / "m.gif"),
+                "--video-steps",
+                "5",
+            ]
+        )
+        assert (tmp_path / "m.gif").stat().st_size > 0
+    with pytest.raises(ValueError, match="holds no run"):
+        load_court_policy(tmp_path)

@@ -1,0 +1,129 @@
+"""Play a trained run (or model) for 100 episodes, print the mean score, optionally record a GIF.
+
+    python -m sb3_tennis.evaluate runs/shared-ddpg-local-seed0
+    python -m sb3_tennis.evaluate runs/shared-ddpg-local-seed0/model.zip --video match.gif
+
+The policies act deterministically. The episodes are played on a batch of courts at once (court i
+seeded with ``seed + i``), so 100 full-length episodes take seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from sb3_tennis.core import TennisCourts
+from sb3_tennis.score import episode_score
+from sb3_tennis.tennis import AGENTS
+from sb3_tennis.wrappers.common import agent_observations
+
+# Observations (N, 2, 24) of N courts -> actions (N, 2, 2).
+CourtPolicy = Callable[[np.ndarray], np.ndarray]
+
+
+def racket_policy(policies: list, obs_mode: str) -> CourtPolicy:
+    """One policy per racket (the same one twice for a shared model), each in its own frame."""
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        per_agent = agent_observations(obs, obs_mode)
+        if policies[0] is policies[1]:  # one batched call for both rackets
+            flat = policies[0](per_agent.reshape(-1, per_agent.shape[-1]))
+            return np.asarray(flat, np.float32).reshape(obs.shape[0], 2, 2)
+        return np.stack([np.asarray(p(per_agent[:, k]), np.float32) for k, p in enumerate(policies)], axis=1)
+
+    return act
+
+
+def joint_policy(policy) -> CourtPolicy:
+    """A joint-view policy: both rackets' 24 floats in, both rackets' actions out."""
+    return lambda obs: np.asarray(policy(obs.reshape(obs.shape[0], -1)), np.float32).reshape(-1, 2, 2)
+
+
+def load_court_policy(path: str | Path) -> CourtPolicy:
+    """A run folder (its run.yml says the view) or a single model .zip (the view is read from its
+    spaces: a 4-d action is the joint view, a 2-d one a model shared by both rackets)."""
+    from sb3_tennis.wrappers import FrozenPolicy
+
+    path = Path(path)
+    if path.is_dir():
+        if not (path / "run.yml").is_file():
+            raise ValueError(f"{str(path)!r} holds no run (no run.yml)")
+        setup = yaml.safe_load((path / "run.yml").read_text())["setup"]
+        if setup["view"] == "independent":
+            names = [path / f"model_{a}.zip" for a in AGENTS]
+        else:
+            names = [path / "model.zip"]
+        for name in names:
+            if not name.is_file():
+                raise ValueError(f"run {str(path)!r} has no {name.name}: has it finished training?")
+        policies = [FrozenPolicy.load(n) for n in names]
+        if setup["view"] == "joint":
+            return joint_policy(policies[0])
+        return racket_policy(policies if len(policies) == 2 else policies * 2, setup["obs"])
+    policy = FrozenPolicy.load(path)
+    act_dim, obs_dim = policy.action_space.shape[0], policy.observation_space.shape[0]
+    if act_dim == 4 and obs_dim == 48:
+        return joint_policy(policy)
+    if act_dim == 2 and obs_dim in (24, 48):
+        return racket_policy([policy, policy], "local" if obs_dim == 24 else "full")
+    raise ValueError(f"{str(path)!r}: a model with obs {obs_dim} / action {act_dim} is no Tennis policy")
+
+
+def evaluate(policy: CourtPolicy, episodes: int = 100, seed: int = 0, max_cycles: int = 1001) -> list[float]:
+    """Scores of ``episodes`` episodes, one per court, played side by side."""
+    courts = TennisCourts(episodes, max_cycles, autoreset=True)
+    obs = courts.reset(seed=seed)
+    scores: list[float | None] = [None] * episodes
+    while any(s is None for s in scores):
+        obs, _, terminated, truncated = courts.step(policy(obs))
+        for i in np.flatnonzero(terminated | truncated):
+            if scores[i] is None:
+                scores[i] = episode_score(courts.final_returns[i])
+    return [float(s) for s in scores]
+
+
+def dict_policy(policy: CourtPolicy) -> Callable[[dict], dict]:
+    """The same policy for the PettingZoo env's observation dicts (for videos)."""
+
+    def act(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        actions = policy(np.stack([obs[a] for a in AGENTS])[None])[0]
+        return {a: actions[k] for k, a in enumerate(AGENTS)}
+
+    return act
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("path", help="a run folder or a model .zip")
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=12345, help="first court's seed (default 12345)")
+    parser.add_argument("--video", default=None, help="also write a GIF of a match (one episode)")
+    parser.add_argument("--video-steps", type=int, default=None, help="cut the video after this many steps")
+    args = parser.parse_args(argv)
+    try:
+        policy = load_court_policy(args.path)
+    except ValueError as e:
+        sys.exit(f"error: {e}")
+    scores = evaluate(policy, args.episodes, args.seed)
+    result = {"episodes": len(scores), "mean_score": round(float(np.mean(scores)), 4),
+              "min": min(scores), "max": max(scores), "solved": bool(np.mean(scores) >= 0.5)}  # fmt: skip
+    if args.video:
+        from sb3_tennis.video import record_match
+
+        result["video"] = args.video
+        result["video_score"] = record_match(
+            args.video, dict_policy(policy), seed=args.seed, max_steps=args.video_steps
+        )[0]
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()
