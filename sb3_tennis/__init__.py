@@ -7,7 +7,17 @@ from sb3_tennis.core import TennisCourts
 from sb3_tennis.score import ScoreTracker, episode_score
 
 __version__ = "0.1.0"
-__all__ = ["ScoreTracker", "TennisCourts", "episode_score", "tennis_v0"]
+__all__ = ["MADDPG", "ScoreTracker", "TennisCourts", "episode_score", "tennis_v0"]
+
+
+def __getattr__(name: str):
+    # MADDPG imports torch and SB3: only when asked for, so that the env stays light to import.
+    if name == "MADDPG":
+        from sb3_tennis.maddpg import MADDPG
+
+        return MADDPG
+    raise AttributeError(f"module 'sb3_tennis' has no attribute {name!r}")
+
 
 # The Gymnasium views, for gym.make and rl_zoo3's --gym-packages sb3_tennis. Their options are
 # gym.make kwargs. Truncation (max_cycles, 1001 steps by default) is the env's own: no TimeLimit.

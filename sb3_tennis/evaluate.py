@@ -113,8 +113,13 @@ def main(argv: list[str] | None = None) -> None:
     except ValueError as e:
         sys.exit(f"error: {e}")
     scores = evaluate(policy, args.episodes, args.seed)
-    result = {"episodes": len(scores), "mean_score": round(float(np.mean(scores)), 4),
-              "min": min(scores), "max": max(scores), "solved": bool(np.mean(scores) >= 0.5)}  # fmt: skip
+    result = {
+        "episodes": len(scores),
+        "mean_score": round(float(np.mean(scores)), 4),
+        "min": min(scores),
+        "max": max(scores),
+        "solved": bool(np.mean(scores) >= 0.5),
+    }
     if args.video:
         from sb3_tennis.video import record_match
 

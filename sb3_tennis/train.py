@@ -43,7 +43,9 @@ CHECKPOINT_EVERY = 20_000  # model timesteps between checkpoints
 def algorithms() -> dict[str, type]:
     from stable_baselines3 import DDPG, TD3
 
-    return {"ddpg": DDPG, "td3": TD3}
+    from sb3_tennis.maddpg import MADDPG
+
+    return {"ddpg": DDPG, "td3": TD3, "maddpg": MADDPG}
 
 
 def zoo_config_path(algo: str) -> Path:
@@ -75,6 +77,8 @@ class Setup:
                 raise ValueError(f"unknown {name} {value!r}; expected one of {list(accepted)}")
         if self.view == "joint" and self.obs == "full":
             raise ValueError("obs='full' applies to the shared, selfplay and independent views, not 'joint'")
+        if self.algo == "maddpg" and self.view != "joint":
+            raise ValueError(f"maddpg trains on the joint view (it needs its agent split), not {self.view!r}")
 
     def entry(self) -> tuple[str, dict[str, Any]]:
         spec = self.config or str(zoo_config_path(self.algo))
@@ -388,7 +392,7 @@ def main(argv: list[str] | None = None) -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--view", default=DEFAULT_VIEW, help=f"one of {list(VIEWS)} (default {DEFAULT_VIEW})")
-    parser.add_argument("--algo", default=DEFAULT_ALGO, help=f"one of ddpg, td3 (default {DEFAULT_ALGO})")
+    parser.add_argument("--algo", default=DEFAULT_ALGO, help=f"ddpg, td3 or maddpg (default {DEFAULT_ALGO})")
     parser.add_argument("--obs", default="local", help="local (24 floats per racket) or full (48)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(

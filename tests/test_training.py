@@ -12,7 +12,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from sb3_tennis.callbacks import ActionNoiseCallback, TennisScoreCallback
 from sb3_tennis.config import parse_expression, read_entry, resolve
 from sb3_tennis.plot import read_scores
-from sb3_tennis.train import ENV_IDS, Setup, train, zoo_config_path
+from sb3_tennis.train import ENV_IDS, Setup, algorithms, train, zoo_config_path
 from sb3_tennis.wrappers import FrozenPolicy, SelfPlayCallback, TennisSelfPlayEnv, TennisSharedVecEnv
 
 TINY = dict(learning_starts=50, batch_size=32, buffer_size=2000, policy_kwargs=dict(net_arch=[16]))
@@ -159,12 +159,13 @@ def test_resolve_rejects_unknown_keys_and_reads_schedules():
     assert np.allclose(hp.algo_kwargs["action_noise"]._sigma, 0.3)
 
 
-@pytest.mark.parametrize("algo", ["ddpg", "td3"])
+@pytest.mark.parametrize("algo", ["ddpg", "td3", "maddpg"])
 def test_every_zoo_entry_resolves(algo):
     entries = yaml.safe_load(zoo_config_path(algo).read_text())
-    assert set(ENV_IDS.values()) <= set(entries)
+    if algo != "maddpg":
+        assert set(ENV_IDS.values()) <= set(entries)
     for name in entries:
-        resolve(read_entry(zoo_config_path(algo), name)[1], DDPG if algo == "ddpg" else TD3)
+        resolve(read_entry(zoo_config_path(algo), name)[1], algorithms()[algo])
 
 
 def tiny_config(tmp_path, file="tiny.yml", **extra):
@@ -206,6 +207,7 @@ def test_training_command_refuses_bad_input_before_training(tmp_path):
     for setup, match in [
         (Setup(view="central"), r"unknown view 'central'.*'shared'"),
         (Setup(algo="ppo2"), r"unknown algo 'ppo2'.*'ddpg'"),
+        (Setup(algo="maddpg", view="shared"), r"maddpg trains on the joint view"),
         (Setup(obs="global"), r"unknown obs 'global'"),
         (Setup(config=tiny_config(tmp_path, "bad.yml", learning_rat=1.0)), r"\['learning_rat'\]"),
         (Setup(config=f"{tmp_path}/nope.yml"), r"nope.yml.*does not exist"),

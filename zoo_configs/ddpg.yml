@@ -5,13 +5,13 @@
 
 sb3_tennis/TennisShared-v0:
   n_timesteps: !!float 2e6
-  env_kwargs: {n_courts: 4}
+  env_kwargs: {n_courts: 8}
   gradient_steps: 4
   policy: MlpPolicy
   learning_rate: !!float 1e-3
   buffer_size: 200000
   batch_size: 256
-  tau: 0.005
+  tau: 0.01
   gamma: 0.99
   train_freq: 1
   learning_starts: 1000
@@ -21,13 +21,13 @@ sb3_tennis/TennisShared-v0:
 
 sb3_tennis/TennisSelfPlay-v0:
   n_timesteps: !!float 2e6
-  n_envs: 4
-  gradient_steps: 2
+  n_envs: 8
+  gradient_steps: 4
   policy: MlpPolicy
   learning_rate: !!float 1e-3
   buffer_size: 200000
   batch_size: 256
-  tau: 0.005
+  tau: 0.01
   gamma: 0.99
   train_freq: 1
   learning_starts: 1000
@@ -38,12 +38,13 @@ sb3_tennis/TennisSelfPlay-v0:
 
 sb3_tennis/TennisIndependent-v0:
   n_timesteps: !!float 2e6
-  gradient_steps: 1
+  n_envs: 4
+  gradient_steps: 2
   policy: MlpPolicy
   learning_rate: !!float 1e-3
   buffer_size: 200000
   batch_size: 256
-  tau: 0.005
+  tau: 0.01
   gamma: 0.99
   train_freq: 1
   learning_starts: 1000
@@ -53,13 +54,13 @@ sb3_tennis/TennisIndependent-v0:
 
 sb3_tennis/TennisJoint-v0:
   n_timesteps: !!float 2e6
-  n_envs: 4
-  gradient_steps: 2
+  n_envs: 8
+  gradient_steps: 4
   policy: MlpPolicy
   learning_rate: !!float 1e-3
   buffer_size: 200000
   batch_size: 256
-  tau: 0.005
+  tau: 0.01
   gamma: 0.99
   train_freq: 1
   learning_starts: 1000

@@ -1,0 +1,230 @@
+"""MADDPG: Lowe et al. 2017, "Multi-Agent Actor-Critic for Mixed Cooperative-Competitive
+Environments" (https://arxiv.org/abs/1706.02275), with the TD3 refinements as flags (MATD3)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import TD3
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
+from stable_baselines3.common.utils import polyak_update
+from torch.nn import functional as F
+
+from sb3_tennis.maddpg.policies import MADDPGPolicy, check_split
+
+
+class MultiAgentReplayBuffer(ReplayBuffer):
+    """A replay buffer that also keeps every agent's own reward, read from ``info["rewards"]``
+    (the joint view puts them there). Samples carry them as ``rewards`` of shape
+    ``(batch, n_agents)``; the team reward SB3 passes in is not used."""
+
+    def __init__(self, *args: Any, n_agents: int = 2, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.n_agents = n_agents
+        self.agent_rewards = np.zeros((self.buffer_size, self.n_envs, n_agents), dtype=np.float32)
+
+    def add(self, obs, next_obs, action, reward, done, infos: list[dict[str, Any]]) -> None:
+        try:
+            rewards = np.array([info["rewards"] for info in infos], dtype=np.float32)
+        except KeyError:
+            raise ValueError(
+                "MADDPG needs each agent's reward in info['rewards'] (the joint view gives them); "
+                f"got info keys {sorted(infos[0])}"
+            ) from None
+        if rewards.shape != (self.n_envs, self.n_agents):
+            raise ValueError(f"info['rewards'] has shape {rewards.shape[1:]}, expected ({self.n_agents},)")
+        self.agent_rewards[self.pos] = rewards
+        super().add(obs, next_obs, action, reward, done, infos)
+
+    def _get_samples(self, batch_inds: np.ndarray, env=None) -> ReplayBufferSamples:
+        # SB3's global-RNG sampling, as in ReplayBuffer._get_samples (seeded by the model's seed)
+        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))  # noqa: NPY002
+        if self.optimize_memory_usage:
+            next_obs = self.observations[(batch_inds + 1) % self.buffer_size, env_indices, :]
+        else:
+            next_obs = self.next_observations[batch_inds, env_indices, :]
+        data = (
+            self._normalize_obs(self.observations[batch_inds, env_indices, :], env),
+            self.actions[batch_inds, env_indices, :],
+            self._normalize_obs(next_obs, env),
+            (self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])).reshape(
+                -1, 1
+            ),
+            self.agent_rewards[batch_inds, env_indices],
+        )
+        return ReplayBufferSamples(*tuple(map(self.to_torch, data)))
+
+
+class MADDPG(TD3):
+    """Multi-agent DDPG with centralised critics, for the joint-action view.
+
+    Each agent i has a decentralised actor mu_i(o_i) and a centralised critic
+    Q_i(o_1, o_2, a_1, a_2) trained on its own reward r_i, with target networks and soft updates.
+    Actor i is updated through its own critic, with the other agents' actions from the replay
+    buffer (as in the paper). All agents' networks are batched (:class:`BatchedMLP`).
+
+    :param twin_critics: two critics per agent, the target takes their minimum (TD3's clipped
+        double Q).
+    :param target_policy_noise: std of the target policy smoothing noise (0 = off);
+        ``target_noise_clip`` clips it.
+    :param policy_delay: update the actors (and targets) every ``policy_delay`` critic updates.
+    :param share_actor: one actor for both rackets, through their mirrored frames.
+
+    MATD3 = ``twin_critics=True, target_policy_noise=0.2, policy_delay=2``. The agent split is
+    read from the env's ``agent_split`` attribute (:class:`sb3_tennis.wrappers.TennisJointEnv`).
+    Other arguments are TD3's.
+    """
+
+    policy_aliases = {"MlpPolicy": MADDPGPolicy}  # noqa: RUF012
+    policy: MADDPGPolicy
+
+    def __init__(
+        self,
+        policy: str | type[MADDPGPolicy],
+        env: Any,
+        learning_rate: float = 1e-3,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 100,
+        batch_size: int = 256,
+        tau: float = 0.005,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        action_noise: Any = None,
+        replay_buffer_class: Any = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        twin_critics: bool = False,
+        target_policy_noise: float = 0.0,
+        target_noise_clip: float = 0.5,
+        policy_delay: int = 1,
+        share_actor: bool = False,
+        policy_kwargs: dict[str, Any] | None = None,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        self.twin_critics, self.share_actor = twin_critics, share_actor
+        super().__init__(
+            policy,
+            env,
+            learning_rate=learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            action_noise=action_noise,
+            replay_buffer_class=replay_buffer_class or MultiAgentReplayBuffer,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            policy_delay=policy_delay,
+            target_policy_noise=target_policy_noise,
+            target_noise_clip=target_noise_clip,
+            policy_kwargs=policy_kwargs,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=False,
+        )
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        if not isinstance(self.action_space, spaces.Box) or not isinstance(
+            self.observation_space, spaces.Box
+        ):
+            raise ValueError("MADDPG needs Box observations and actions (the joint view)")
+        self.policy_kwargs = dict(self.policy_kwargs)  # SB3 keeps the caller's dict: don't write into it
+        split = self.policy_kwargs.get("agent_split")
+        if split is None:
+            if self.env is None or not self.env.has_attr("agent_split"):
+                raise ValueError(
+                    "MADDPG needs a view with an agent split (env attribute 'agent_split', as the joint "
+                    "view TennisJointEnv has) or policy_kwargs=dict(agent_split=...)"
+                )
+            split = self.env.get_attr("agent_split")[0]
+        split = check_split(split, self.observation_space.shape[0], self.action_space.shape[0])
+        self.n_agents = len(split["actions"])
+        self.policy_kwargs.update(
+            agent_split=split,
+            share_actor=self.share_actor,
+            n_heads=self.n_agents,
+            n_critics=2 if self.twin_critics else 1,
+        )
+        self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "n_agents": self.n_agents}
+        super()._setup_model()
+
+    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        self.policy.set_training_mode(True)
+        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
+        slices = self.policy.agent_split["actions"]
+        actor_losses, critic_losses = [], []
+        for _ in range(gradient_steps):
+            self._n_updates += 1
+            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+            # ALGO LOGIC: critics, each on its agent's own reward; min over twins if any
+            with th.no_grad():
+                next_actions = self.actor_target(data.next_observations)
+                if self.target_policy_noise > 0:
+                    noise = th.randn_like(next_actions) * self.target_policy_noise
+                    next_actions = next_actions + noise.clamp(-self.target_noise_clip, self.target_noise_clip)
+                next_q = (
+                    self.critic_target.all_q(data.next_observations, next_actions.clamp(-1, 1))
+                    .min(dim=0)
+                    .values
+                )
+                target_q = data.rewards + (1 - data.dones) * self.gamma * next_q  # (batch, n_agents)
+            current_q = self.critic.all_q(data.observations, data.actions)  # (critics, batch, n_agents)
+            # Summed over agents and twins: each critic's parameters get their own MSE gradient.
+            critic_loss = F.mse_loss(current_q, target_q.expand_as(current_q), reduction="sum") / batch_size
+            critic_losses.append(critic_loss.item() / self.n_agents)
+            self.critic.optimizer.zero_grad()
+            critic_loss.backward()
+            self.critic.optimizer.step()
+            # ALGO LOGIC: actors through their own critic, other agents' actions from the buffer
+            if self._n_updates % self.policy_delay == 0:
+                own = self.actor(data.observations)
+                mixed = data.actions.unsqueeze(0).repeat(self.n_agents, 1, 1)  # (agents, batch, act)
+                for i, (lo, hi) in enumerate(slices):
+                    mixed[i, :, lo:hi] = own[:, lo:hi]
+                q_own = self.critic.all_q(data.observations, mixed)[0]  # first twin, (batch, agents)
+                actor_loss = -q_own.mean(dim=0).sum()
+                actor_losses.append(actor_loss.item() / self.n_agents)
+                self.actor.optimizer.zero_grad()
+                actor_loss.backward()
+                self.actor.optimizer.step()
+                polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+                polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        if actor_losses:
+            self.logger.record("train/actor_loss", np.mean(actor_losses))
+        self.logger.record("train/critic_loss", np.mean(critic_losses))
+
+    @classmethod
+    def load(cls, path: Any, env: Any = None, device: th.device | str = "auto", **kwargs: Any) -> MADDPG:
+        """SB3's ``load``, refusing files that another algorithm saved."""
+        from stable_baselines3.common.save_util import load_from_zip_file
+
+        try:
+            data, _, _ = load_from_zip_file(path, device="cpu", load_data=True)
+        except Exception as e:
+            raise ValueError(f"cannot read a model from {str(path)!r}: {e}") from e
+        policy_class = (data or {}).get("policy_class")
+        if (
+            not (isinstance(policy_class, type) and issubclass(policy_class, MADDPGPolicy))
+            or "n_agents" not in data
+        ):
+            name = getattr(policy_class, "__name__", policy_class)
+            raise ValueError(
+                f"{str(path)!r} was not saved by MADDPG (its policy is {name}); "
+                "load it with its own algorithm"
+            )
+        return super().load(path, env=env, device=device, **kwargs)

@@ -1,0 +1,258 @@
+"""MADDPG's policy: decentralised actors (one per agent) and centralised critics, batched.
+
+Every group of same-shaped networks (the agents' actors, the critics of every agent and every
+twin) is one :class:`BatchedMLP`: stacked weights and one batched matmul per layer, instead of a
+Python loop over networks. That is what keeps a gradient step for both agents about as cheap as one
+TD3 step (``benchmarks/maddpg_speed.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import BaseModel, BasePolicy
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from stable_baselines3.td3.policies import TD3Policy
+from torch import nn
+
+AgentSplit = dict[str, list[list[int]]]  # {"observations": [[start, stop], ...], "actions": [...]}
+
+
+def equal_split(obs_dim: int, act_dim: int, n_agents: int) -> AgentSplit:
+    """Equal consecutive slices of the observation and of the action, one per agent."""
+    if obs_dim % n_agents or act_dim % n_agents:
+        raise ValueError(f"cannot split obs {obs_dim} and action {act_dim} equally between {n_agents} agents")
+    o, a = obs_dim // n_agents, act_dim // n_agents
+    return {
+        "observations": [[i * o, (i + 1) * o] for i in range(n_agents)],
+        "actions": [[i * a, (i + 1) * a] for i in range(n_agents)],
+    }
+
+
+def check_split(split: Any, obs_dim: int, act_dim: int) -> AgentSplit:
+    """Validate an agent split against the spaces: per agent one observation and one action
+    slice; the action slices tile the action in order, the observation slices lie inside it."""
+    if not isinstance(split, dict) or set(split) != {"observations", "actions"}:
+        raise ValueError(f"agent_split must be a dict with 'observations' and 'actions', got {split!r}")
+    obs = [
+        [int(s.start), int(s.stop)] if isinstance(s, slice) else [int(v) for v in s]
+        for s in split["observations"]
+    ]
+    act = [
+        [int(s.start), int(s.stop)] if isinstance(s, slice) else [int(v) for v in s] for s in split["actions"]
+    ]
+    if len(obs) != len(act) or len(obs) < 1:
+        raise ValueError(f"agent_split has {len(obs)} observation slices but {len(act)} action slices")
+    for lo, hi in obs:
+        if not 0 <= lo < hi <= obs_dim:
+            raise ValueError(f"observation slice [{lo}, {hi}) lies outside the observation (size {obs_dim})")
+    if [lo for lo, _ in act] != [0] + [hi for _, hi in act[:-1]] or act[-1][1] != act_dim:
+        raise ValueError(f"action slices {act} must tile the action (size {act_dim}) in order")
+    return {"observations": obs, "actions": act}
+
+
+class BatchedMLP(nn.Module):
+    """``members`` MLPs of the same shape evaluated together: input ``(members, batch, in)``
+    (or ``(batch, in)``, shared by all members) -> ``(members, batch, out)``. Each member is
+    initialised like ``nn.Linear``."""
+
+    def __init__(
+        self,
+        members: int,
+        in_dim: int,
+        hidden: list[int],
+        out_dim: int,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        squash: bool = False,
+    ) -> None:
+        super().__init__()
+        dims = [in_dim, *hidden, out_dim]
+        self.members = members
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for d_in, d_out in zip(dims[:-1], dims[1:]):
+            bound = 1 / math.sqrt(d_in)
+            self.weights.append(nn.Parameter(th.empty(members, d_in, d_out).uniform_(-bound, bound)))
+            self.biases.append(nn.Parameter(th.empty(members, 1, d_out).uniform_(-bound, bound)))
+        self.activation = activation_fn()
+        self.squash = squash
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        if x.dim() == 2:
+            x = x.unsqueeze(0).expand(self.members, -1, -1)
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            x = th.baddbmm(b, x, w)
+            if i < last:
+                x = self.activation(x)
+        return th.tanh(x) if self.squash else x
+
+
+class DecentralizedActor(BasePolicy):
+    """One deterministic actor per agent: actor i sees only its observation slice and outputs its
+    action slice. With ``share_actor`` one set of weights serves every agent (their observations
+    and actions must have the same sizes, as the rackets' mirrored frames do)."""
+
+    def __init__(
+        self,
+        observation_space: spaces.Box,
+        action_space: spaces.Box,
+        agent_split: AgentSplit,
+        net_arch: list[int],
+        activation_fn: type[nn.Module] = nn.ReLU,
+        share_actor: bool = False,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(observation_space, action_space, squash_output=True, **kwargs)
+        self.agent_split, self.share_actor = agent_split, share_actor
+        self.net_arch, self.activation_fn = net_arch, activation_fn
+        obs_sizes = {hi - lo for lo, hi in agent_split["observations"]}
+        act_sizes = {hi - lo for lo, hi in agent_split["actions"]}
+        if len(obs_sizes) != 1 or len(act_sizes) != 1:
+            raise ValueError(
+                f"the agents' slices differ in size ({agent_split}); the batched actors need equal sizes"
+            )
+        self.n_agents = len(agent_split["actions"])
+        index = th.tensor([list(range(lo, hi)) for lo, hi in agent_split["observations"]])
+        self.register_buffer("obs_index", index, persistent=False)
+        members = 1 if share_actor else self.n_agents
+        self.mu = BatchedMLP(members, obs_sizes.pop(), net_arch, act_sizes.pop(), activation_fn, squash=True)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            agent_split=self.agent_split,
+            net_arch=self.net_arch,
+            activation_fn=self.activation_fn,
+            share_actor=self.share_actor,
+        )
+        return data
+
+    def agent_observations(self, obs: th.Tensor) -> th.Tensor:
+        """``(batch, obs_dim)`` -> ``(n_agents, batch, obs_i)``."""
+        return obs[:, self.obs_index].transpose(0, 1)
+
+    def forward(self, obs: th.Tensor) -> th.Tensor:
+        per_agent = self.agent_observations(obs.float())  # (agents, batch, obs_i)
+        if self.share_actor:
+            n, b, d = per_agent.shape
+            actions = self.mu(per_agent.reshape(1, n * b, d)).reshape(n, b, -1)
+        else:
+            actions = self.mu(per_agent)
+        return actions.transpose(0, 1).reshape(obs.shape[0], -1)  # agents' slices, in order
+
+    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        return self(observation)
+
+
+class CentralizedCritics(BaseModel):
+    """Critics that see every observation and every action: ``n_critics`` twins for each of
+    ``n_heads`` reward streams (1 for SB3's TD3/DDPG on the team reward, one per agent for
+    MADDPG). ``forward`` returns a tuple of ``n_critics`` tensors of shape ``(batch, n_heads)``,
+    the shape SB3's TD3 expects when ``n_heads`` is 1."""
+
+    def __init__(
+        self,
+        observation_space: spaces.Box,
+        action_space: spaces.Box,
+        net_arch: list[int],
+        activation_fn: type[nn.Module] = nn.ReLU,
+        n_critics: int = 2,
+        n_heads: int = 1,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(observation_space, action_space, **kwargs)
+        self.n_critics, self.n_heads = n_critics, n_heads
+        in_dim = observation_space.shape[0] + action_space.shape[0]
+        self.q = BatchedMLP(n_critics * n_heads, in_dim, net_arch, 1, activation_fn)
+
+    def all_q(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """``(n_critics, batch, n_heads)``. ``actions`` may be ``(n_heads, batch, act)``: one
+        action batch per head (MADDPG's actor update)."""
+        if actions.dim() == 3:
+            x = th.cat([obs.float().unsqueeze(0).expand(actions.shape[0], -1, -1), actions], dim=2)
+            x = x.repeat(self.n_critics, 1, 1)
+        else:
+            x = th.cat([obs.float(), actions], dim=1)
+        q = self.q(x)  # (critics * heads, batch, 1)
+        return q.reshape(self.n_critics, self.n_heads, -1).transpose(1, 2)
+
+    def forward(self, obs: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, ...]:
+        return tuple(self.all_q(obs, actions))
+
+    def q1_forward(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        return self.all_q(obs, actions)[0]
+
+
+class MADDPGPolicy(TD3Policy):
+    """Decentralised actors and centralised critics for the joint-action view.
+
+    It plugs into SB3's stock ``TD3`` and ``DDPG`` (``TD3(MADDPGPolicy, joint_env)``): they then
+    train decentralised actors against centralised critics on the team reward. :class:`MADDPG`
+    uses it with one critic per agent, each on that agent's own reward.
+
+    :param agent_split: the agents' observation and action slices, as the joint view's
+        ``agent_split`` gives them; None splits both spaces equally between ``n_agents``.
+    :param share_actor: one actor for every agent (through their mirrored frames).
+    :param n_heads: reward streams of the critics (1: team reward; MADDPG sets one per agent).
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Box,
+        action_space: spaces.Box,
+        lr_schedule: Schedule,
+        net_arch: list[int] | dict[str, list[int]] | None = None,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        agent_split: AgentSplit | None = None,
+        n_agents: int = 2,
+        share_actor: bool = False,
+        n_critics: int = 2,
+        n_heads: int = 1,
+        **kwargs: Any,
+    ) -> None:
+        obs_dim, act_dim = observation_space.shape[0], action_space.shape[0]
+        if agent_split is None:
+            agent_split = equal_split(obs_dim, act_dim, n_agents)
+        self.agent_split = check_split(agent_split, obs_dim, act_dim)
+        self.share_actor, self.n_heads = share_actor, n_heads
+        super().__init__(
+            observation_space,
+            action_space,
+            lr_schedule,
+            net_arch or [256, 256],
+            activation_fn,
+            n_critics=n_critics,
+            **kwargs,
+        )
+
+    def make_actor(self, features_extractor: Any = None) -> DecentralizedActor:
+        return DecentralizedActor(
+            self.observation_space,
+            self.action_space,
+            self.agent_split,
+            self.actor_kwargs["net_arch"],
+            self.activation_fn,
+            self.share_actor,
+        ).to(self.device)
+
+    def make_critic(self, features_extractor: Any = None) -> CentralizedCritics:
+        return CentralizedCritics(
+            self.observation_space,
+            self.action_space,
+            self.critic_kwargs["net_arch"],
+            self.activation_fn,
+            self.critic_kwargs["n_critics"],
+            self.n_heads,
+        ).to(self.device)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(agent_split=self.agent_split, share_actor=self.share_actor, n_heads=self.n_heads)
+        return data
+
+
+MlpPolicy = MADDPGPolicy

@@ -1,0 +1,180 @@
+"""MADDPG: decentralised actors, centralised critics on per-agent rewards, SB3 contracts."""
+
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3 import DDPG, TD3
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.logger import configure
+
+from sb3_tennis import MADDPG
+from sb3_tennis.maddpg import MADDPGPolicy, MultiAgentReplayBuffer
+from sb3_tennis.wrappers import TennisJointEnv, TennisSelfPlayEnv
+
+TINY = dict(learning_starts=50, batch_size=32, buffer_size=2000, policy_kwargs=dict(net_arch=[16]), seed=0)
+
+
+@pytest.fixture
+def joint():
+    return make_vec_env(TennisJointEnv, n_envs=2, seed=0)
+
+
+def obs_batch(n=8, dim=48, seed=0):
+    return th.tensor(np.random.default_rng(seed).normal(size=(n, dim)), dtype=th.float32, requires_grad=True)
+
+
+@pytest.mark.parametrize("share_actor", [False, True])
+def test_actor_i_ignores_the_other_rackets_observation(joint, share_actor):
+    model = MADDPG("MlpPolicy", joint, share_actor=share_actor, **TINY)
+    obs = obs_batch()
+    actions = model.actor(obs)
+    for i, (lo, hi) in enumerate([(0, 2), (2, 4)]):
+        grad = th.autograd.grad(actions[:, lo:hi].sum(), obs, retain_graph=True)[0]
+        own, other = (slice(0, 24), slice(24, 48)) if i == 0 else (slice(24, 48), slice(0, 24))
+        assert grad[:, other].abs().max() == 0
+        assert grad[:, own].abs().max() > 0
+
+
+def test_critic_i_sees_the_other_rackets_observation_and_action(joint):
+    model = MADDPG("MlpPolicy", joint, **TINY)
+    obs = obs_batch()
+    actions = th.zeros(8, 4, requires_grad=True)
+    q = model.critic.q1_forward(obs, actions)  # (batch, agents)
+    assert q.shape == (8, 2)
+    for i in (0, 1):
+        g_obs, g_act = th.autograd.grad(q[:, i].sum(), (obs, actions), retain_graph=True)
+        other_obs, other_act = (slice(24, 48), slice(2, 4)) if i == 0 else (slice(0, 24), slice(0, 2))
+        assert g_obs[:, other_obs].abs().max() > 0 and g_act[:, other_act].abs().max() > 0
+
+
+def fill_buffer(model, reward_agent, n=500):
+    """Random transitions in which only ``reward_agent`` is ever rewarded (+1), never done."""
+    rng = np.random.default_rng(0)
+    buf = model.replay_buffer
+    for _ in range(n):
+        obs = rng.normal(size=(2, 48)).astype(np.float32)
+        rewards = np.zeros((2, 2), np.float32)
+        rewards[:, reward_agent] = 1.0
+        infos = [{"rewards": r} for r in rewards]
+        buf.add(obs, obs, rng.uniform(-1, 1, (2, 4)), rewards.sum(1), np.zeros(2), infos)
+
+
+def test_critic_i_learns_agent_is_own_reward(joint):
+    model = MADDPG("MlpPolicy", joint, gamma=0.0, learning_rate=3e-3, **TINY)
+    model.set_logger(configure(None, []))
+    fill_buffer(model, reward_agent=1)
+    obs, act = th.tensor(np.random.default_rng(1).normal(size=(64, 48)), dtype=th.float32), th.zeros(64, 4)
+    model.train(gradient_steps=300, batch_size=64)
+    q = model.critic.q1_forward(obs, act).mean(dim=0)
+    assert q[1].item() == pytest.approx(1.0, abs=0.15)  # agent 1 is rewarded
+    assert abs(q[0].item()) < 0.15  # agent 0 never is
+
+
+def test_targets_move_by_exactly_tau(joint):
+    model = MADDPG("MlpPolicy", joint, tau=0.1, **TINY)
+    model.set_logger(configure(None, []))
+    fill_buffer(model, reward_agent=0, n=100)
+    targets = [
+        p.detach().clone() for p in [*model.critic_target.parameters(), *model.actor_target.parameters()]
+    ]
+    model.train(gradient_steps=1, batch_size=32)
+    online = [*model.critic.parameters(), *model.actor.parameters()]
+    new = [*model.critic_target.parameters(), *model.actor_target.parameters()]
+    for old_t, new_t, p in zip(targets, new, online):
+        assert th.allclose(new_t, 0.9 * old_t + 0.1 * p, atol=1e-7)
+        assert not th.equal(new_t, old_t)
+
+
+def test_td3_refinements_switch_on_and_off(joint):
+    plain = MADDPG("MlpPolicy", joint, **TINY)
+    assert plain.critic.n_critics == 1 and plain.policy_delay == 1 and plain.target_policy_noise == 0
+    matd3 = MADDPG("MlpPolicy", joint, twin_critics=True, target_policy_noise=0.2, policy_delay=2, **TINY)
+    assert matd3.critic.n_critics == 2 and len(matd3.critic(obs_batch(), th.zeros(8, 4))) == 2
+    matd3.set_logger(configure(None, []))
+    fill_buffer(matd3, reward_agent=0, n=100)
+    actor = [p.detach().clone() for p in matd3.actor.parameters()]
+    matd3.train(gradient_steps=1, batch_size=32)  # update 1: critics only
+    assert all(th.equal(a, p) for a, p in zip(actor, matd3.actor.parameters()))
+    matd3.train(gradient_steps=1, batch_size=32)  # update 2: the delayed actor update
+    assert not all(th.equal(a, p) for a, p in zip(actor, matd3.actor.parameters()))
+    shared = MADDPG("MlpPolicy", joint, share_actor=True, **TINY)
+    assert shared.actor.mu.members == 1 and plain.actor.mu.members == 2
+
+
+def params_equal(a, b):
+    sa, sb = a.policy.state_dict(), b.policy.state_dict()
+    return sa.keys() == sb.keys() and all(th.equal(sa[k], sb[k]) for k in sa)
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda env: TD3(MADDPGPolicy, env, **TINY),
+        lambda env: DDPG(MADDPGPolicy, env, **TINY),
+        lambda env: MADDPG("MlpPolicy", env, **TINY),
+        lambda env: MADDPG(
+            "MlpPolicy",
+            env,
+            twin_critics=True,
+            target_policy_noise=0.1,
+            policy_delay=3,
+            share_actor=True,
+            **TINY,
+        ),
+    ],
+)
+def test_learn_and_save_load_contract(tmp_path, joint, make):
+    model = make(joint)
+    model.learn(300)
+    model.save(tmp_path / "m.zip")
+    model.save_replay_buffer(tmp_path / "buffer.pkl")
+    algo = type(model)
+    loaded = algo.load(tmp_path / "m.zip", env=joint)
+    assert params_equal(model, loaded)
+    obs = joint.reset()
+    assert np.array_equal(
+        model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0]
+    )
+    for attr in ("policy_delay", "target_policy_noise", "tau", "batch_size"):
+        assert getattr(loaded, attr) == getattr(model, attr)
+    assert loaded.policy.agent_split == model.policy.agent_split
+    assert loaded.policy.share_actor == model.policy.share_actor
+    if isinstance(model, MADDPG):
+        assert (loaded.twin_critics, loaded.share_actor) == (model.twin_critics, model.share_actor)
+        loaded.load_replay_buffer(tmp_path / "buffer.pkl")
+        assert isinstance(loaded.replay_buffer, MultiAgentReplayBuffer)
+        assert np.array_equal(loaded.replay_buffer.agent_rewards, model.replay_buffer.agent_rewards)
+    loaded.learn(100, reset_num_timesteps=False)
+    assert loaded.num_timesteps == model.num_timesteps + 100 and not params_equal(model, loaded)
+
+
+class NoRewardsJoint(TennisJointEnv):
+    def step(self, action):
+        obs, reward, te, tr, info = super().step(action)
+        del info["rewards"]
+        return obs, reward, te, tr, info
+
+
+def test_bad_input_is_refused(tmp_path, joint):
+    with pytest.raises(ValueError, match="agent split"):
+        MADDPG("MlpPolicy", make_vec_env(TennisSelfPlayEnv, n_envs=1), **TINY)
+    model = MADDPG("MlpPolicy", make_vec_env(NoRewardsJoint, n_envs=1), **{**TINY, "learning_starts": 5})
+    with pytest.raises(ValueError, match=r"info\['rewards'\]"):
+        model.learn(10)
+    bad_split = {"observations": [[0, 24], [24, 50]], "actions": [[0, 2], [2, 4]]}
+    with pytest.raises(ValueError, match=r"\[24, 50\).*size 48"):
+        MADDPG("MlpPolicy", joint, **{**TINY, "policy_kwargs": dict(net_arch=[16], agent_split=bad_split)})
+    with pytest.raises(ValueError, match="tile the action"):
+        TD3(
+            MADDPGPolicy,
+            joint,
+            policy_kwargs=dict(
+                agent_split={"observations": [[0, 24], [24, 48]], "actions": [[0, 2], [1, 4]]}
+            ),
+        )
+    TD3("MlpPolicy", joint, **TINY).save(tmp_path / "td3.zip")
+    with pytest.raises(ValueError, match="not saved by MADDPG.*TD3Policy"):
+        MADDPG.load(tmp_path / "td3.zip", env=joint)
+    (tmp_path / "junk.zip").write_bytes(b"junk")
+    with pytest.raises(ValueError, match="junk.zip"):
+        MADDPG.load(tmp_path / "junk.zip")

@@ -1,0 +1,43 @@
+# MADDPG (sb3_tennis.MADDPG) on the joint view, in rl-baselines3-zoo's schema.
+# Read by `python -m sb3_tennis.train --algo maddpg --view joint`. rl_zoo3 does not know the
+# algorithm: run it through the project's entry point (see the README).
+# Exploration: the course code's Ornstein-Uhlenbeck noise at dt = 1, installed by a callback.
+
+sb3_tennis/TennisJoint-v0:
+  n_timesteps: !!float 2e6
+  policy: MlpPolicy
+  n_envs: 8
+  learning_rate: !!float 1e-3
+  buffer_size: 200000
+  batch_size: 256
+  tau: 0.01
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 4
+  learning_starts: 1000
+  share_actor: true
+  policy_kwargs: "dict(net_arch=[128, 128])"
+  callback:
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: ornstein-uhlenbeck, sigma: 0.2, theta: 0.15, dt: 1.0}
+
+# MATD3: the TD3 refinements on top (twin critics per agent, target smoothing, delayed actors).
+matd3:
+  n_timesteps: !!float 2e6
+  policy: MlpPolicy
+  n_envs: 8
+  learning_rate: !!float 1e-3
+  buffer_size: 200000
+  batch_size: 256
+  tau: 0.01
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 4
+  learning_starts: 1000
+  share_actor: true
+  twin_critics: true
+  target_policy_noise: 0.2
+  target_noise_clip: 0.5
+  policy_delay: 2
+  policy_kwargs: "dict(net_arch=[128, 128])"
+  callback:
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: ornstein-uhlenbeck, sigma: 0.2, theta: 0.15, dt: 1.0}
