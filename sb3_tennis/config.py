@@ -139,8 +139,9 @@ def read_entry(spec: str | Path, default_key: str | None = None) -> tuple[str, d
     return key, dict(entries[key] or {})
 
 
-def resolve(entry: dict[str, Any], algo_class: type) -> Hyperparams:
-    """Turn an rl-zoo entry into constructor kwargs, refusing keys nobody accepts."""
+def resolve(entry: dict[str, Any], algo_class: type, n_actions: int = 2) -> Hyperparams:
+    """Turn an rl-zoo entry into constructor kwargs, refusing keys nobody accepts. ``n_actions``
+    sizes the ``noise_type`` noise, as rl_zoo3 does from the env's action space (4 on the joint view)."""
     entry = dict(entry)
     accepted = accepted_keys(algo_class)
     unknown = sorted(set(entry) - set(accepted))
@@ -174,7 +175,7 @@ def resolve(entry: dict[str, Any], algo_class: type) -> Hyperparams:
         entry["learning_rate"] = linear_schedule(float(value))
     noise_type, noise_std = entry.pop("noise_type", None), entry.pop("noise_std", None)
     if noise_type is not None:
-        entry["action_noise"] = make_action_noise(noise_type, float(noise_std), 2)
+        entry["action_noise"] = make_action_noise(noise_type, float(noise_std), n_actions)
     hp.algo_kwargs = entry
     return hp
 

@@ -1,0 +1,405 @@
+"""rl_zoo3 for Tennis: what ``python -m rl_zoo3.train`` cannot express by itself, then rl_zoo3's own main.
+
+    python -m sb3_tennis.zoo train --algo td3 --env sb3_tennis/TennisShared-v0
+    python -m sb3_tennis.zoo enjoy --algo td3 --env sb3_tennis/TennisShared-v0 -f logs/ --no-render
+    python -m sb3_tennis.zoo record_video --algo td3 --env sb3_tennis/TennisJoint-v0 -f logs/ -n 500
+    python -m sb3_tennis.zoo train --algo ddpg --env sb3_tennis/TennisJoint-v0 \\
+        --conf-file zoo_configs/ddpg.yml:seed-report
+
+The arguments are rl_zoo3's (``python -m rl_zoo3.train --help``); runs are saved where rl_zoo3 saves
+them (``<log folder>/<algo>/<env id with / as ->_<N>/``). The joint and self-play views are Gymnasium
+envs: plain ``python -m rl_zoo3.train --gym-packages sb3_tennis ...`` runs them too. This entry point
+adds, for the duration of the command:
+
+- **algorithms**: every entry of :func:`sb3_tennis.train.algorithms` that ``rl_zoo3.utils.ALGOS``
+  lacks (MADDPG) goes into ``ALGOS``, so ``--algo maddpg`` works in train, enjoy and record_video.
+- **the shared view** (``sb3_tennis/TennisShared-v0``): a VecEnv with two rows per court, which no
+  ``gym.make`` can return. rl_zoo3 builds every env in two places, ``ExperimentManager.create_envs``
+  (training and evaluation) and ``rl_zoo3.utils.create_test_env`` (enjoy, record_video); for this one
+  env id :class:`TennisExperimentManager` and :func:`create_test_env` build a
+  :class:`~sb3_tennis.wrappers.TennisSharedVecEnv` instead (through the project's own
+  :func:`sb3_tennis.train.make_env`, in a ``VecMonitor``) and leave everything else to rl_zoo3. The
+  gym id is registered with an entry point that explains this if ``gym.make`` is tried. Training runs
+  ``env_kwargs.n_courts`` courts; enjoy and record_video play ``--n-envs`` rows (``--n-envs`` / 2
+  courts; enjoy plays at least one court and prints each episode's Tennis score).
+- **entries by name**: ``--conf-file FILE.yml:NAME`` trains the entry ``NAME`` (the seed report's
+  ``seed-report``) on the ``--env`` given; rl_zoo3 itself only looks entries up by env id.
+- **one schema**: every entry, after ``-params`` overrides, is checked by the project's loader
+  (:func:`sb3_tennis.config.resolve`) before rl_zoo3 uses it: an unknown key is refused with a message
+  that names it and the accepted ones, and ``policy_kwargs`` strings are parsed by
+  :func:`sb3_tennis.config.parse_expression`, so rl_zoo3's ``eval`` never runs on a config file.
+  (``-params`` values on the command line are still evaluated by rl_zoo3's argument parser.)
+- ``--conf-file`` defaults to the project's ``zoo_configs/<algo>.yml`` for the Tennis env ids.
+
+The independent view (``sb3_tennis/TennisIndependent-v0``) is two learners, each playing a frozen copy
+of the other in alternating phases: two models in one run, which rl_zoo3 (one model per run) cannot
+express. This entry point refuses it and names the project's command, which reads the same entry:
+``python -m sb3_tennis.train --view independent``.
+
+:func:`rl_zoo3_reading` and :func:`project_reading` give what rl_zoo3's ``ExperimentManager`` and the
+project's loader make of the same entry, in one comparable form (they agree: ``tests/test_zoo.py``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import importlib
+import io
+import os
+import runpy
+import sys
+import tempfile
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import rl_zoo3.enjoy
+import rl_zoo3.train
+import rl_zoo3.utils
+import yaml
+from rl_zoo3.exp_manager import ExperimentManager
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
+
+from sb3_tennis.config import Hyperparams, parse_expression, read_entry, resolve
+from sb3_tennis.train import ENV_IDS, algorithms, build_callbacks, make_env, zoo_config_path
+
+SHARED_ID, INDEPENDENT_ID, JOINT_ID = ENV_IDS["shared"], ENV_IDS["independent"], ENV_IDS["joint"]
+COMMANDS = ("train", "enjoy", "record_video")
+SCHEDULE_KEYS = ("learning_rate",)  # the keys rl_zoo3 turns into schedules for DDPG/TD3-like algorithms
+
+
+def independent_message(algo: str = "ddpg") -> str:
+    return (
+        f"{INDEPENDENT_ID} is two learners, each playing a frozen copy of the other in alternating "
+        "phases: two models in one run, which rl_zoo3 (one model per run) cannot express. Train it "
+        f"with the project's command, which reads the same entry: python -m sb3_tennis.train "
+        f"--view independent --algo {algo} [--config zoo_configs/{algo}.yml]"
+    )
+
+
+def _shared_view(**kwargs: Any) -> gym.Env:
+    raise gym.error.Error(
+        f"{SHARED_ID} is a VecEnv (two rows per court, one model for both rackets), not a gym.Env: "
+        "gym.make cannot build it. Train, enjoy or record it with `python -m sb3_tennis.zoo "
+        "train|enjoy|record_video ...`, or build sb3_tennis.wrappers.TennisSharedVecEnv yourself."
+    )
+
+
+def _independent_view(**kwargs: Any) -> gym.Env:
+    raise gym.error.Error(independent_message())
+
+
+def register_envs() -> None:
+    """Register the two views that are not Gymnasium envs under their ids (rl_zoo3 looks every env id
+    up in the registry); ``gym.make`` on them explains what to use instead."""
+    for env_id, entry_point in ((SHARED_ID, _shared_view), (INDEPENDENT_ID, _independent_view)):
+        if env_id not in gym.registry:
+            gym.register(env_id, entry_point=entry_point)
+
+
+@contextlib.contextmanager
+def registered() -> Iterator[list[str]]:
+    """Inside: the project's algorithms in rl_zoo3's ``ALGOS``, and rl_zoo3 building the shared view
+    (``rl_zoo3.train.ExperimentManager`` is :class:`TennisExperimentManager`, ``create_test_env`` is
+    :func:`create_test_env`). Everything is put back on exit. Yields the algorithms added."""
+    register_envs()
+    algos = rl_zoo3.utils.ALGOS  # the one dict that rl_zoo3's train, enjoy and record_video read
+    added = [name for name in algorithms() if name not in algos]
+    patches = [
+        (rl_zoo3.train, "ExperimentManager", TennisExperimentManager),
+        (rl_zoo3.enjoy, "create_test_env", create_test_env),
+        (rl_zoo3.utils, "create_test_env", create_test_env),  # record_video imports it from here
+    ]
+    saved = [(module, name, getattr(module, name)) for module, name, _ in patches]
+    try:
+        for name in added:
+            algos[name] = algorithms()[name]
+        for module, name, value in patches:
+            setattr(module, name, value)
+        yield added
+    finally:
+        for module, name, value in saved:
+            setattr(module, name, value)
+        for name in added:
+            algos.pop(name, None)
+
+
+def split_entry_spec(spec: str | None) -> tuple[str | None, str | None]:
+    """``FILE.yml:NAME`` -> (FILE.yml, NAME); a plain file or module name -> (spec, None)."""
+    if spec and ":" in spec and not Path(spec).exists():
+        path, name = spec.rsplit(":", 1)
+        if name and "/" not in name and "\\" not in name:
+            return path, name
+    return spec, None
+
+
+def n_actions(env_id: str) -> int:
+    return 4 if env_id == JOINT_ID else 2
+
+
+class TennisExperimentManager(ExperimentManager):
+    """rl_zoo3's ExperimentManager, plus: the shared view, entries by name, the project's checks.
+
+    Only three methods change, each calling rl_zoo3's own: :meth:`read_hyperparameters` (entries by
+    name, then :func:`sb3_tennis.config.resolve` as a check, and ``policy_kwargs`` parsed without
+    ``eval``), :meth:`_preprocess_hyperparams` (the shared view's ``n_envs`` is its row count, so
+    that rl_zoo3's ``--eval-freq`` and ``--save-freq`` stay in timesteps) and :meth:`create_envs`
+    (the shared view's VecEnv)."""
+
+    entry_hp: Hyperparams | None = None
+
+    def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        spec = self.config
+        path, name = split_entry_spec(spec)
+        if name is None:
+            hyperparams, saved = super().read_hyperparameters()
+        else:
+            # rl_zoo3 finds an entry by env id: hand it the named entry under this run's env id.
+            _, entry = read_entry(spec)
+            print(f"Entry {name!r} of {path}, as the hyperparameters of {self.env_name.gym_id}")
+            with tempfile.TemporaryDirectory() as tmp:
+                self.config = os.path.join(tmp, f"{name}.yml")
+                Path(self.config).write_text(yaml.safe_dump({self.env_name.gym_id: entry}))
+                try:
+                    hyperparams, saved = super().read_hyperparameters()
+                finally:
+                    self.config = spec
+        self.entry_hp = resolve(hyperparams, rl_zoo3.utils.ALGOS[self.algo], n_actions(self.env_name.gym_id))
+        for key in ("policy_kwargs", "replay_buffer_kwargs"):
+            if isinstance(hyperparams.get(key), str):
+                hyperparams[key] = parse_expression(hyperparams[key])
+        return hyperparams, saved
+
+    def _preprocess_hyperparams(self, hyperparams: dict[str, Any]):
+        out = super()._preprocess_hyperparams(hyperparams)
+        if self.env_name.gym_id == SHARED_ID:
+            self.n_envs = 2 * int(self.env_kwargs.get("n_courts", 1))
+        return out
+
+    def create_envs(self, n_envs: int, eval_env: bool = False, no_log: bool = False) -> VecEnv:
+        if self.env_name.gym_id != SHARED_ID:
+            return super().create_envs(n_envs, eval_env, no_log)
+        kwargs = dict(self.eval_env_kwargs if eval_env else self.env_kwargs)
+        if eval_env:
+            kwargs.setdefault("n_courts", n_envs)
+        obs = kwargs.pop("obs", "local")
+        entry = self.entry_hp or Hyperparams(algo_kwargs={})
+        hp = Hyperparams(
+            algo_kwargs={}, n_envs=entry.n_envs, env_kwargs=kwargs, env_wrappers=entry.env_wrappers
+        )
+        env = make_env("shared", obs, hp, self.seed)  # the project's checks: n_courts, no n_envs, ...
+        log_dir = None if eval_env or no_log else self.save_path
+        return VecMonitor(env, os.path.join(log_dir, "0") if log_dir else None)
+
+
+class PrintTennisScores(VecEnvWrapper):
+    """Print each finished episode's Tennis score (the max over the two rackets)."""
+
+    def reset(self) -> np.ndarray:
+        return self.venv.reset()
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        for info in infos:
+            if "episode_score" in info:
+                print(f"Tennis episode score: {info['episode_score']:.2f} ({info['episode_length']} steps)")
+        return obs, rewards, dones, infos
+
+
+_rl_zoo3_create_test_env = rl_zoo3.utils.create_test_env
+
+
+def create_test_env(
+    env_id: str, n_envs: int = 1, stats_path: str | None = None, seed: int = 0, **kwargs: Any
+):
+    """rl_zoo3's ``create_test_env``, but for the shared view a :class:`TennisSharedVecEnv` of
+    ``n_envs`` / 2 courts (at least one)."""
+    if env_id != SHARED_ID:
+        return _rl_zoo3_create_test_env(env_id, n_envs, stats_path, seed, **kwargs)
+    from sb3_tennis.wrappers import TennisSharedVecEnv
+
+    env_kwargs = dict(kwargs.get("env_kwargs") or {})
+    env_kwargs.pop("n_courts", None)  # training parallelism, not what enjoy plays
+    render_mode = env_kwargs.pop("render_mode", None)
+    if render_mode is None and kwargs.get("should_render", True):
+        render_mode = "human"
+    if render_mode not in (None, "rgb_array"):
+        raise ValueError(
+            f"the shared view renders rgb_array frames only, not {render_mode!r}: pass --no-render to "
+            "enjoy, or record a video with `python -m sb3_tennis.zoo record_video`"
+        )
+    env = TennisSharedVecEnv(n_courts=max(1, n_envs // 2), render_mode=render_mode, **env_kwargs)
+    env.seed(seed)
+    return PrintTennisScores(env)
+
+
+# --- hyperparameters, as rl_zoo3 and as the project's loader read them ---------------------------
+def _value(key: str, value: Any) -> Any:
+    if key in SCHEDULE_KEYS:
+        points = (1.0, 0.5, 0.0)
+        return [float(value(p)) if callable(value) else float(value) for p in points]
+    if isinstance(value, ActionNoise):
+        state = {k: np.asarray(v).tolist() for k, v in vars(value).items() if v is not None}
+        return type(value), state
+    return value
+
+
+def _wrapper_chain(wrap: Callable[[gym.Env], gym.Env] | None, env_id: str) -> list[tuple[type, dict]]:
+    """The wrappers ``wrap`` puts on a fresh env of the view (outermost first), with their settings."""
+    if wrap is None:
+        return []
+    from sb3_tennis.wrappers import TennisJointEnv, TennisSelfPlayEnv
+
+    base = TennisJointEnv() if env_id == JOINT_ID else TennisSelfPlayEnv()
+    env, chain = wrap(base), []
+    while env is not base and isinstance(env, gym.Wrapper):
+        plain = {k: v for k, v in vars(env).items() if isinstance(v, (bool, int, float, str))}
+        chain.append((type(env), plain))
+        env = env.env
+    return chain
+
+
+def comparable(
+    policy: Any,
+    n_timesteps: Any,
+    n_envs: Any,
+    env_kwargs: dict[str, Any],
+    algo_kwargs: dict[str, Any],
+    callbacks: list[Any],
+    wrap: Callable[[gym.Env], gym.Env] | None,
+    env_id: str,
+) -> dict[str, Any]:
+    """An entry's reading in a form that compares with ``==``: schedules as their values at progress
+    1, 0.5 and 0, action noise as its class and parameters, callbacks as their class and attributes,
+    env wrappers as what they do to a fresh env."""
+    return {
+        "policy": policy,
+        "n_timesteps": int(n_timesteps),
+        "n_envs": int(n_envs),
+        "env_kwargs": dict(env_kwargs or {}),
+        "algo_kwargs": {k: _value(k, v) for k, v in algo_kwargs.items()},
+        "callbacks": [(type(c), dict(vars(c))) for c in callbacks],
+        "env_wrappers": _wrapper_chain(wrap, env_id),
+    }
+
+
+def rl_zoo3_reading(
+    algo: str,
+    env_id: str,
+    conf_file: str | Path | None = None,
+    overrides: dict[str, Any] | None = None,
+    manager_class: type[ExperimentManager] = ExperimentManager,
+) -> dict[str, Any]:
+    """What rl_zoo3's ``ExperimentManager`` makes of the entry for ``env_id`` (or ``FILE:NAME`` with
+    :class:`TennisExperimentManager`), with ``overrides`` as ``-params``: its own
+    ``read_hyperparameters``, ``_preprocess_hyperparams`` and ``_preprocess_action_noise``."""
+    from gymnasium import spaces
+
+    conf = str(conf_file or zoo_config_path(algo))
+    with registered(), contextlib.redirect_stdout(io.StringIO()):
+        manager = manager_class(
+            argparse.Namespace(), algo, env_id, log_folder=tempfile.gettempdir(),
+            hyperparams=dict(overrides) if overrides else None, config=conf, verbose=0,
+        )  # fmt: skip
+        raw, saved = manager.read_hyperparameters()
+        n_envs = raw.get("n_envs", 1)
+        kwargs, wrap, callbacks, _ = manager._preprocess_hyperparams(raw)
+        action_space = spaces.Box(-1.0, 1.0, (n_actions(env_id),), np.float32)
+        kwargs = manager._preprocess_action_noise(
+            kwargs, saved, argparse.Namespace(action_space=action_space)
+        )
+    policy = kwargs.pop("policy", "MlpPolicy")
+    return comparable(
+        policy, manager.n_timesteps, n_envs, manager.env_kwargs, kwargs, callbacks, wrap, env_id
+    )
+
+
+def project_reading(
+    algo: str, env_id: str, conf_file: str | Path | None = None, overrides: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """What the project's loader (:func:`sb3_tennis.config.resolve`, as ``python -m sb3_tennis.train``
+    uses it) makes of the same entry, in the same form as :func:`rl_zoo3_reading`."""
+    _, entry = read_entry(conf_file or zoo_config_path(algo), env_id)
+    entry.update(overrides or {})
+    hp = resolve(entry, algorithms()[algo], n_actions(env_id))
+
+    def wrap(env: gym.Env) -> gym.Env:
+        for wrapper, kwargs in hp.env_wrappers:
+            env = wrapper(env, **kwargs)
+        return env
+
+    return comparable(
+        hp.policy, hp.n_timesteps, hp.n_envs, hp.env_kwargs, hp.algo_kwargs, build_callbacks(hp),
+        wrap if hp.env_wrappers else None, env_id,
+    )  # fmt: skip
+
+
+# --- the command --------------------------------------------------------------------------------
+def _peek(args: list[str]) -> tuple[argparse.Namespace, list[str]]:
+    """The few rl_zoo3 options this entry point looks at, and the others, in order."""
+    parser = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
+    parser.add_argument("--algo", default="ppo")
+    parser.add_argument("--env", default=None)
+    parser.add_argument("-conf", "--conf-file", default=None)
+    parser.add_argument("--n-envs", type=int, default=None)
+    parser.add_argument("--gym-packages", nargs="+", default=[])
+    return parser.parse_known_args(args)
+
+
+def _without_option(args: list[str], option: str) -> list[str]:
+    out, skipping = [], False
+    for arg in args:
+        if arg == option or arg.startswith(option + "="):
+            skipping = arg == option
+            continue
+        if skipping and not arg.startswith("-"):
+            continue
+        skipping = False
+        out.append(arg)
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] not in COMMANDS:
+        sys.exit(f"usage: python -m sb3_tennis.zoo {{{','.join(COMMANDS)}}} [rl_zoo3 arguments]\n\n{__doc__}")
+    command, args = argv[0], argv[1:]
+    opts, _ = _peek(args)
+    if opts.env == INDEPENDENT_ID:
+        sys.exit(f"error: {independent_message(opts.algo)}")
+    if command == "train":
+        path, name = split_entry_spec(opts.conf_file)
+        if name is not None and opts.env is None:
+            sys.exit(f"error: --conf-file {opts.conf_file} names an entry: choose its view with --env, "
+                     f"one of {[i for i in ENV_IDS.values() if i != INDEPENDENT_ID]}")  # fmt: skip
+        default_conf = zoo_config_path(opts.algo)
+        if opts.conf_file is None and opts.env in ENV_IDS.values() and default_conf.is_file():
+            args += ["--conf-file", str(default_conf)]
+    if command == "enjoy" and opts.env == SHARED_ID and (opts.n_envs or 1) < 2:
+        args += ["--n-envs", "2"]  # one court: rl_zoo3's enjoy loop assumes one done flag per row
+    if command == "record_video":  # it has no --gym-packages of its own: import them here
+        for module in opts.gym_packages:
+            importlib.import_module(module)
+        args = _without_option(args, "--gym-packages")
+    saved_argv = sys.argv
+    try:
+        with registered():
+            sys.argv = [f"rl_zoo3.{command}", *args]
+            if command == "train":
+                rl_zoo3.train.train()
+            elif command == "enjoy":
+                rl_zoo3.enjoy.enjoy()
+            else:
+                runpy.run_module("rl_zoo3.record_video", run_name="__main__", alter_sys=False)
+    except ValueError as e:
+        sys.exit(f"error: {e}")
+    finally:
+        sys.argv = saved_argv
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,246 @@
+"""zoo_configs/ run by rl_zoo3 itself (and by python -m sb3_tennis.zoo where rl_zoo3 cannot express a
+view or an algorithm); the project's loader and rl_zoo3 read every entry the same way."""
+
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import rl_zoo3.enjoy
+import rl_zoo3.train
+import rl_zoo3.utils
+import yaml
+from huggingface_sb3 import EnvironmentName
+from rl_zoo3.exp_manager import ExperimentManager
+
+from sb3_tennis import zoo
+from sb3_tennis.config import parse_expression
+from sb3_tennis.train import ENV_IDS, Setup, algorithms, train, zoo_config_path
+
+ZOO_DIR = zoo_config_path("ddpg").parent
+BUILTIN_ALGOS = set(rl_zoo3.utils.ALGOS)  # rl_zoo3's own, before any registration
+VIEW_OF = {env_id: view for view, env_id in ENV_IDS.items()}
+GYM_VIEWS = (ENV_IDS["joint"], ENV_IDS["selfplay"])  # registered by sb3_tennis: plain rl_zoo3 runs them
+NAMED_ENTRY_ENV = ENV_IDS["joint"]  # where an entry keyed by name (seed-report, ...) is run
+OVERRIDES = {"learning_starts": 50, "batch_size": 32, "buffer_size": 2000}
+PARAMS = ["-params", *(f"{k}:{v}" for k, v in OVERRIDES.items())]
+FAST = ["--seed", "0", "--num-threads", "1", "--verbose", "0"]
+
+
+def zoo_entries():
+    return [
+        pytest.param(path.stem, name, id=f"{path.stem}:{name}")
+        for path in sorted(ZOO_DIR.glob("*.yml"))
+        for name in yaml.safe_load(path.read_text())
+    ]
+
+
+def env_of(name):
+    return name if name in VIEW_OF else NAMED_ENTRY_ENV
+
+
+def conf_of(algo, name):
+    path = ZOO_DIR / f"{algo}.yml"
+    return str(path) if name in VIEW_OF else f"{path}:{name}"
+
+
+def entry_of(algo, name):
+    return yaml.safe_load((ZOO_DIR / f"{algo}.yml").read_text())[name]
+
+
+def run_rl_zoo3(monkeypatch, main, argv):
+    """rl_zoo3's own main (train or enjoy), unpatched, as `python -m rl_zoo3.<main>` would run it."""
+    monkeypatch.setattr(sys, "argv", ["rl_zoo3", *argv])
+    main()
+
+
+def saved_run(log_dir, algo, env_id):
+    name = EnvironmentName(env_id)
+    return log_dir / algo / f"{name}_1", name
+
+
+def check_model(path, algo, env_id, entry, timesteps=300):
+    """The saved model loads, has the entry's hyperparameters and acts with the view's shapes."""
+    model = algorithms()[algo].load(path, device="cpu")
+    assert model.num_timesteps >= timesteps and model._n_updates > 0  # it trained
+    expected = {**entry, **OVERRIDES}
+    for key, value in expected.items():
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and hasattr(model, key):
+            if key not in ("learning_rate", "n_timesteps", "train_freq"):
+                assert getattr(model, key) == pytest.approx(value), key
+    assert model.lr_schedule(1.0) == pytest.approx(float(entry["learning_rate"]))
+    arch = parse_expression(entry["policy_kwargs"])["net_arch"]
+    assert model.policy_kwargs["net_arch"] == arch
+    obs_dim, act_dim = (48, 4) if env_id == ENV_IDS["joint"] else (24, 2)
+    assert model.observation_space.shape == (obs_dim,)
+    obs = np.random.default_rng(0).normal(size=(5, obs_dim)).astype(np.float32)
+    actions, _ = model.predict(obs, deterministic=True)
+    assert actions.shape == (5, act_dim) and np.all(np.abs(actions) <= 1)
+    single, _ = model.predict(obs[0], deterministic=True)
+    assert np.allclose(single, actions[0], atol=1e-6)
+
+
+@pytest.mark.parametrize("algo, name", zoo_entries())
+def test_every_entry_trains_saves_and_replays_through_rl_zoo3(tmp_path, monkeypatch, capsys, algo, name):
+    env_id, entry = env_of(name), entry_of(algo, name)
+    if env_id == ENV_IDS["independent"]:  # two learners: the project's command, on the same entry
+        with pytest.raises(
+            SystemExit, match=r"cannot express.*python -m sb3_tennis\.train --view independent"
+        ):
+            zoo.main(["train", "--algo", algo, "--env", env_id, "-f", str(tmp_path)])
+        config = tmp_path / "tiny.yml"
+        config.write_text(yaml.safe_dump({name: {**entry, **OVERRIDES}}))
+        setup = Setup("independent", algo, config=f"{config}:{name}", total_timesteps=300, phase_steps=100)
+        train(setup, tmp_path / "run", progress_bar=False, verbose=0)
+        for side in ("player_0", "player_1"):
+            check_model(tmp_path / "run" / f"model_{side}.zip", algo, env_id, entry, timesteps=100)
+        return
+
+    argv = ["--algo", algo, "--env", env_id, "--conf-file", conf_of(algo, name), "-n", "300", *PARAMS]
+    argv += ["-f", str(tmp_path), *FAST]
+    plain = algo in BUILTIN_ALGOS and name in GYM_VIEWS  # else: shared view, entry by name, maddpg
+    if plain:  # rl_zoo3 unmodified: `python -m rl_zoo3.train --gym-packages sb3_tennis ...`
+        run_rl_zoo3(
+            monkeypatch, rl_zoo3.train.train, [*argv, "--gym-packages", "sb3_tennis", "--eval-freq", "-1"]
+        )
+    else:  # the project's entry point, which then runs rl_zoo3's own train
+        zoo.main(["train", *argv, "--eval-freq", "100", "--eval-episodes", "1"])
+        assert np.load(saved_run(tmp_path, algo, env_id)[0] / "evaluations.npz")["results"].size > 0
+    run, env_name = saved_run(tmp_path, algo, env_id)
+    check_model(run / f"{env_name}.zip", algo, env_id, entry)
+    saved = yaml.load((run / env_name / "config.yml").read_text(), Loader=yaml.UnsafeLoader)
+    assert dict(saved) == {**entry, **OVERRIDES}  # what rl_zoo3 trained with: the entry, overridden
+    assert list(run.glob("*.monitor.csv"))
+
+    capsys.readouterr()
+    enjoy = ["--algo", algo, "--env", env_id, "-f", str(tmp_path), "-n", "200", "--no-render", "--seed", "1"]
+    if plain:
+        run_rl_zoo3(monkeypatch, rl_zoo3.enjoy.enjoy, [*enjoy, "--gym-packages", "sb3_tennis"])
+    else:
+        zoo.main(["enjoy", *enjoy])
+    out = capsys.readouterr().out
+    assert f"Loading {run / env_name}.zip" in out
+    finished = (
+        out.count("Tennis episode score:") if env_id == ENV_IDS["shared"] else out.count("Episode Reward:")
+    )
+    assert finished >= 1, out
+
+
+@pytest.mark.parametrize("algo, name", zoo_entries())
+def test_project_loader_and_rl_zoo3_read_every_entry_alike(algo, name):
+    env_id, conf = env_of(name), conf_of(algo, name)
+    ours = zoo.project_reading(algo, env_id, conf)
+    managers = [zoo.TennisExperimentManager] + ([ExperimentManager] if name in VIEW_OF else [])
+    for manager in managers:
+        assert zoo.rl_zoo3_reading(algo, env_id, conf, manager_class=manager) == ours, manager
+    entry = entry_of(algo, name)
+    assert ours["algo_kwargs"]["policy_kwargs"] == parse_expression(entry["policy_kwargs"])
+    assert ours["n_timesteps"] == int(entry["n_timesteps"]) and ours["n_envs"] == entry.get("n_envs", 1)
+    specs = entry.get("callback") or []
+    specs = specs if isinstance(specs, list) else [specs]
+    assert len(ours["callbacks"]) == len(specs)
+    for (cls, state), spec in zip(ours["callbacks"], specs):
+        name, kwargs = next(iter(spec.items())) if isinstance(spec, dict) else (spec, {})
+        assert f"{cls.__module__}.{cls.__name__}" == name
+        assert {k: state[k] for k in kwargs or {}} == (kwargs or {})
+
+
+@pytest.mark.parametrize("env_id", [ENV_IDS["joint"], ENV_IDS["selfplay"]])
+def test_noise_schedules_wrappers_and_expressions_read_alike(tmp_path, env_id):
+    n_actions = 4 if env_id == ENV_IDS["joint"] else 2
+    entry = {
+        "n_timesteps": 1e5,
+        "n_envs": 2,
+        "learning_rate": "lin_0.002",
+        "train_freq": [1, "episode"],
+        "noise_type": "normal" if n_actions == 4 else "ornstein-uhlenbeck",
+        "noise_std": 0.3,
+        "policy_kwargs": "dict(net_arch=dict(pi=[64], qf=[400, 300]), activation_fn=nn.Tanh)",
+        "env_wrapper": [{"gymnasium.wrappers.TimeLimit": {"max_episode_steps": 50}}],
+        "callback": ["sb3_tennis.wrappers.selfplay.SelfPlayCallback"],
+    }
+    conf = tmp_path / "td3.yml"
+    conf.write_text(yaml.safe_dump({env_id: entry}))
+    ours = zoo.project_reading("td3", env_id, conf)
+    for manager in (ExperimentManager, zoo.TennisExperimentManager):
+        assert zoo.rl_zoo3_reading("td3", env_id, conf, manager_class=manager) == ours
+    kwargs = ours["algo_kwargs"]
+    assert kwargs["learning_rate"] == pytest.approx([0.002, 0.001, 0.0])
+    assert kwargs["train_freq"] == (1, "episode")
+    assert kwargs["policy_kwargs"]["activation_fn"] is parse_expression("nn.Tanh")
+    noise_class, noise = kwargs["action_noise"]
+    assert noise_class.__name__ == ("NormalActionNoise" if n_actions == 4 else "OrnsteinUhlenbeckActionNoise")
+    assert noise["_sigma"] == pytest.approx([0.3] * n_actions)  # sized by the view's action space
+    ((wrapper, settings),) = ours["env_wrappers"]  # rl_zoo3 swaps in its own TimeLimit subclass for both
+    assert issubclass(wrapper, gym.wrappers.TimeLimit) and settings["_max_episode_steps"] == 50
+    overridden = zoo.project_reading("td3", env_id, conf, {"batch_size": 16, "gamma": 0.9})
+    assert zoo.rl_zoo3_reading("td3", env_id, conf, {"batch_size": 16, "gamma": 0.9}) == overridden
+    assert overridden["algo_kwargs"]["batch_size"] == 16 and overridden != ours
+
+
+def test_bad_keys_and_unsafe_expressions_are_refused_before_training(tmp_path):
+    joint = ENV_IDS["joint"]
+    bad = tmp_path / "bad.yml"
+    bad.write_text(yaml.safe_dump({joint: {"n_timesteps": 100, "learning_rat": 0.1}}))
+    accepted = r"unknown hyperparameter\(s\) \['learning_rat'\] for TD3; accepted: \[.*'learning_rate'"
+    with pytest.raises(ValueError, match=accepted):
+        zoo.rl_zoo3_reading("td3", joint, bad, manager_class=zoo.TennisExperimentManager)
+    base = ["train", "--algo", "td3", "--env", joint, "-f", str(tmp_path / "logs"), "-n", "100", *FAST]
+    with pytest.raises(SystemExit, match=accepted):
+        zoo.main([*base, "--conf-file", str(bad)])
+    with pytest.raises(SystemExit, match=r"\['gradient_step'\].*accepted: .*'gradient_steps'"):
+        zoo.main([*base, "-params", "gradient_step:2"])  # a typo in an override, on the default file
+    unsafe = tmp_path / "unsafe.yml"
+    unsafe.write_text(
+        yaml.safe_dump({joint: {"n_timesteps": 100, "policy_kwargs": "__import__('os').getcwd()"}})
+    )
+    with pytest.raises(SystemExit, match="cannot evaluate"):
+        zoo.main([*base, "--conf-file", str(unsafe)])
+    shared = tmp_path / "shared.yml"
+    shared.write_text(yaml.safe_dump({ENV_IDS["shared"]: {"n_timesteps": 100, "n_envs": 4}}))
+    with pytest.raises(SystemExit, match=r"no n_envs \(use n_courts\)"):
+        zoo.main([*base[:4], ENV_IDS["shared"], *base[5:], "--conf-file", str(shared)])
+    with pytest.raises(SystemExit, match=r"names an entry: choose its view with --env"):
+        zoo.main(["train", "--algo", "ddpg", "--conf-file", f"{ZOO_DIR / 'ddpg.yml'}:seed-report"])
+    with pytest.raises(SystemExit, match=r"has no entry 'nope'.*'seed-report'"):
+        zoo.main([*base[:2], "ddpg", *base[3:], "--conf-file", f"{ZOO_DIR / 'ddpg.yml'}:nope"])
+    assert not list(tmp_path.rglob("*.zip"))
+
+
+def test_registration_is_scoped_and_the_non_gym_views_explain_themselves():
+    zoo.register_envs()
+    with pytest.raises(gym.error.Error, match="VecEnv.*sb3_tennis.zoo"):
+        gym.make(ENV_IDS["shared"])
+    with pytest.raises(gym.error.Error, match="python -m sb3_tennis.train --view independent"):
+        gym.make(ENV_IDS["independent"])
+    with zoo.registered() as added:
+        assert set(algorithms()) <= set(rl_zoo3.utils.ALGOS)
+        assert sorted(added) == sorted(set(algorithms()) - BUILTIN_ALGOS)
+        assert rl_zoo3.train.ExperimentManager is zoo.TennisExperimentManager
+    assert set(rl_zoo3.utils.ALGOS) == BUILTIN_ALGOS
+    assert rl_zoo3.train.ExperimentManager is ExperimentManager
+    assert rl_zoo3.enjoy.create_test_env is rl_zoo3.utils.create_test_env is not zoo.create_test_env
+
+
+def frames(video):
+    import imageio.v3 as iio
+
+    return iio.imread(video)
+
+
+@pytest.mark.parametrize("view", ["shared", "joint"])
+def test_record_video_writes_the_match(tmp_path, monkeypatch, view):
+    env_id = ENV_IDS[view]
+    argv = ["--algo", "td3", "--env", env_id, "-n", "300", *PARAMS, "-f", str(tmp_path), *FAST]
+    zoo.main(["train", *argv, "--eval-freq", "-1"])
+    record = ["record_video", "--algo", "td3", "--env", env_id, "-f", str(tmp_path), "-n", "20"]
+    if view == "shared":
+        zoo.main(record)
+    else:  # the command line itself (rl_zoo3's record_video has no --gym-packages: the entry point has)
+        cmd = [sys.executable, "-m", "sb3_tennis.zoo", *record, "--gym-packages", "sb3_tennis"]
+        subprocess.run(cmd, check=True, capture_output=True, timeout=120)
+    (video,) = (saved_run(tmp_path, "td3", env_id)[0] / "videos").glob("*.mp4")
+    clip = frames(video)
+    assert clip.shape[1:] == (360, 600, 3) and len(clip) >= 20
+    assert clip.std(axis=0).max() > 0  # the ball moves
