@@ -267,7 +267,7 @@ def train(
         run = Run(out or f"runs/{setup.view}-{setup.algo}-{setup.obs}-seed{setup.seed}", setup)
     setup.check()
     algo_class = algorithms()[setup.algo]
-    hp = resolve(entry, algo_class)
+    hp = resolve(entry, algo_class, n_actions=4 if setup.view == "joint" else 2)
     total = int(setup.total_timesteps or hp.n_timesteps or 1_000_000)
     th.set_num_threads(1)  # small networks: one thread is fastest on a 2-core machine
 
