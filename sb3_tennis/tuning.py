@@ -1,0 +1,775 @@
+"""Optuna studies over a Tennis setup's hyperparameters (``python tune.py``).
+
+    python tune.py --view shared --algo td3                      # 10 trials of 100k timesteps each
+    python tune.py --view shared --algo td3 --n-trials 20        # again: 20 more trials, same study
+    python tune.py --view joint --algo ddpg --n-timesteps 50000 --export tuned.yml
+    python tune.py --storage postgresql://user:pw@db-host/optuna --study-name tennis-td3   # every worker
+    python tune.py --study-name shared-td3-local-100000 --n-trials 0 --export tuned.yml  # export only
+
+Every trial is a run of the training command (``sb3_tennis.train.train``) on a zoo entry: the
+project's own entry for the view (``zoo_configs/<algo>.yml``) with the sampled hyperparameters
+put in, written to ``<study folder>/trials/<number>.yml`` (its scores to ``<number>.csv``). The
+trial trains for ``--n-timesteps`` model timesteps (SB3's ``num_timesteps``, as
+``--total-timesteps`` of the training command; on the independent view, both learners' together,
+so give it a budget well above 2 x its 2,000-step phases) and stops early once solved. Every trial
+trains with ``--seed``: trials differ by their hyperparameters only.
+
+Objective (maximised): the area under the curve of the 100-episode trailing mean score over the
+budget, as the mean of that trailing mean (over fewer episodes at the start, 0 before the first
+episode ends) at 20 evenly spaced points of the budget; after the task is solved (training
+stops) the last value holds to the end. It is in score units: 0.5 means "as good as solved over
+the whole budget", and a setup that learns sooner scores higher than one that gets as far later.
+At each of the 20 points the trial reports the area so far (the mean over the points up to there)
+to the pruner, which may stop it; a run whose actions, scores or weights become NaN is pruned too.
+
+Storage: by default the Optuna journal file ``studies/journal.log`` (no server; several local
+processes may share it; Optuna's journal has no heartbeats, so a killed worker's trial stays
+RUNNING there). ``sqlite:///FILE``, ``postgresql://...`` or ``mysql://...`` use Optuna's RDB storage
+with heartbeats: a worker killed mid-trial has its trial marked FAIL once its heartbeat is older
+than ``--grace-period`` and a copy of the trial (same parameters) is queued for the next worker.
+Running the same command on many machines against one database makes them one study; each worker
+runs ``--n-trials`` trials.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import math
+import os
+import shutil
+import socket
+import sys
+import tempfile
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import optuna
+import yaml
+from stable_baselines3.common.callbacks import BaseCallback
+
+from sb3_tennis.score import ScoreTracker
+from sb3_tennis.train import ENV_IDS, OBS, VIEWS, Setup, algorithms, zoo_config_path
+
+OBJECTIVE = "auc-mean100-v1"  # stored with the study: the objective's definition, versioned
+OBJECTIVE_POINTS = 20  # evaluation points over the budget: the objective's resolution
+DEFAULT_STORAGE = "studies/journal.log"
+CONNECT_TIMEOUT = 5  # seconds, for the reachability check of a database
+DRIVERS = {  # a database URL without a driver: the first of these that is installed
+    "postgresql": [("psycopg2", "psycopg2"), ("psycopg", "psycopg")],
+    "mysql": [("pymysql", "pymysql"), ("mysqldb", "MySQLdb")],
+}
+DRIVER_PACKAGES = {"postgresql": "psycopg2-binary (or psycopg[binary])", "mysql": "pymysql"}
+NOISE_CALLBACK = "sb3_tennis.callbacks.ActionNoiseCallback"
+REPORT_CALLBACK = "sb3_tennis.tuning.TrialReportCallback"
+
+# --- search spaces -----------------------------------------------------------------------------
+# One function per algorithm: trial -> the entry keys to put into the view's zoo entry. The keys
+# are rl_zoo3's and the algorithm's constructor arguments, so the entry of the best trial is a zoo
+# entry as it is. Noise goes through ActionNoiseCallback (OU at dt = 1), as in zoo_configs.
+
+NET_ARCHS = {"small": [64, 64], "medium": [128, 128], "big": [256, 256], "funnel": [256, 128]}
+
+
+def _parallel_params(trial: optuna.Trial, view: str) -> tuple[dict[str, Any], int]:
+    """Courts per VecEnv (shared view) or envs per VecEnv (the gym views), and the VecEnv's rows."""
+    if view == "shared":
+        n_courts = trial.suggest_categorical("n_courts", [1, 2, 4, 8])
+        return {"env_kwargs": {"n_courts": n_courts}}, 2 * n_courts
+    n_envs = trial.suggest_categorical("n_envs", [1, 2, 4, 8])
+    return {"n_envs": n_envs}, n_envs
+
+
+def _off_policy_params(trial: optuna.Trial, view: str) -> dict[str, Any]:
+    """What DDPG, TD3 and their relatives share: rl_zoo3's DDPG/TD3 space, plus the VecEnv width."""
+    params, rows = _parallel_params(trial, view)
+    train_freq = trial.suggest_categorical("train_freq", [1, 2, 4, 8, 16])
+    # gradient steps per transition collected (rl_zoo3 ties gradient_steps to train_freq: 1 per
+    # env step); here per row, so that it means the same for every VecEnv width
+    updates = trial.suggest_categorical("updates_per_transition", [0.125, 0.25, 0.5, 1.0])
+    noise_type = trial.suggest_categorical("noise_type", ["ornstein-uhlenbeck", "normal"])
+    noise_std = trial.suggest_float("noise_std", 0.05, 0.5)
+    net_arch = trial.suggest_categorical("net_arch", list(NET_ARCHS))
+    params.update(
+        learning_rate=trial.suggest_float("learning_rate", 1e-5, 3e-3, log=True),
+        tau=trial.suggest_float("tau", 1e-3, 0.08, log=True),
+        gamma=1.0 - trial.suggest_float("one_minus_gamma", 1e-4, 0.03, log=True),
+        batch_size=trial.suggest_categorical("batch_size", [64, 128, 256, 512]),
+        buffer_size=trial.suggest_categorical("buffer_size", [10_000, 100_000, 1_000_000]),
+        train_freq=train_freq,
+        gradient_steps=max(1, round(updates * train_freq * rows)),
+        policy_kwargs=f"dict(net_arch={NET_ARCHS[net_arch]})",
+        callback=[{NOISE_CALLBACK: {"noise_type": noise_type, "sigma": noise_std, "theta": 0.15, "dt": 1.0}}],
+    )
+    return params
+
+
+def _td3_refinements(trial: optuna.Trial) -> dict[str, Any]:
+    """TD3's delayed actor updates and target policy smoothing."""
+    return {
+        "policy_delay": trial.suggest_int("policy_delay", 1, 3),
+        "target_policy_noise": trial.suggest_float("target_policy_noise", 0.05, 0.5),
+    }
+
+
+def sample_ddpg_params(trial: optuna.Trial, view: str) -> dict[str, Any]:
+    return _off_policy_params(trial, view)
+
+
+def sample_td3_params(trial: optuna.Trial, view: str) -> dict[str, Any]:
+    return {**_off_policy_params(trial, view), **_td3_refinements(trial)}
+
+
+def sample_maddpg_params(trial: optuna.Trial, view: str) -> dict[str, Any]:
+    """MADDPG (joint view only) with its MATD3 flags: twin critics, target smoothing (0: none),
+    delayed actors; and one actor for both rackets or one each."""
+    return {
+        **_off_policy_params(trial, view),
+        "share_actor": trial.suggest_categorical("share_actor", [True, False]),
+        "twin_critics": trial.suggest_categorical("twin_critics", [True, False]),
+        "target_policy_noise": trial.suggest_float("target_policy_noise", 0.0, 0.5),
+        "policy_delay": trial.suggest_int("policy_delay", 1, 3),
+    }
+
+
+SAMPLE_PARAMS: dict[str, Callable[[optuna.Trial, str], dict[str, Any]]] = {
+    "ddpg": sample_ddpg_params,
+    "td3": sample_td3_params,
+    "maddpg": sample_maddpg_params,
+}
+
+
+def build_entry(view: str, algo: str, params: dict[str, Any]) -> dict[str, Any]:
+    """The view's zoo entry of the project (if it has one) with ``params`` put in: sampled env
+    kwargs are merged, the noise callback is replaced, other callbacks (self-play) are kept."""
+    try:
+        from sb3_tennis.config import read_entry
+
+        _, entry = read_entry(zoo_config_path(algo), ENV_IDS[view])
+    except (ValueError, FileNotFoundError):
+        entry = {"n_timesteps": 2_000_000, "policy": "MlpPolicy"}
+    entry = json.loads(json.dumps(entry))  # a deep copy with YAML-safe types
+    params = json.loads(json.dumps(params))
+    if "env_kwargs" in params:
+        entry["env_kwargs"] = {**(entry.get("env_kwargs") or {}), **params.pop("env_kwargs")}
+    if "callback" in params:
+        kept = [c for c in _as_list(entry.get("callback")) if _callback_name(c) != NOISE_CALLBACK]
+        entry["callback"] = params.pop("callback") + kept
+    entry.update(params)
+    if isinstance(entry.get("n_timesteps"), float) and entry["n_timesteps"].is_integer():
+        entry["n_timesteps"] = int(entry["n_timesteps"])  # YAML's !!float 2e6
+    return entry
+
+
+def _as_list(spec: Any) -> list[Any]:
+    return [] if spec is None else list(spec) if isinstance(spec, list) else [spec]
+
+
+def _callback_name(spec: Any) -> str:
+    return spec if isinstance(spec, str) else next(iter(spec))
+
+
+# --- the objective, measured while training -----------------------------------------------------
+
+
+class Diverged(optuna.TrialPruned):
+    """A run whose actions, scores or weights became NaN or infinite: a pruned trial."""
+
+
+class TrialProgress:
+    """The objective of one trial as its training goes (see the module docstring)."""
+
+    def __init__(self, trial: optuna.Trial, budget: int, points: int = OBJECTIVE_POINTS) -> None:
+        self.trial, self.budget, self.points = trial, budget, points
+        self.tracker = ScoreTracker()
+        self.timesteps = 0
+        self.curve: list[float] = []  # the trailing mean at each point passed
+        self.model: Any = None
+
+    def trailing_mean(self) -> float:
+        return 0.0 if self.tracker.episodes == 0 else self.tracker.mean
+
+    def due(self) -> bool:
+        return len(self.curve) < self.points and self.timesteps * self.points >= self.budget * (
+            len(self.curve) + 1
+        )
+
+    def area_so_far(self) -> float:
+        return float(np.mean(self.curve)) if self.curve else 0.0
+
+    def record_point(self) -> None:
+        """The next point: report the area so far, and stop if the pruner says so."""
+        self.check_weights()
+        self.curve.append(self.trailing_mean())
+        step = len(self.curve)
+        self.trial.report(self.area_so_far(), step)
+        if step < self.points and self.trial.should_prune():
+            raise optuna.TrialPruned(
+                f"pruned at point {step}/{self.points} (area so far {self.area_so_far():.4f})"
+            )
+
+    def finish(self) -> float:
+        """The objective after training: points not reached (solved early) hold the last value."""
+        while len(self.curve) < self.points:
+            self.curve.append(self.trailing_mean())
+            self.trial.report(self.area_so_far(), len(self.curve))
+        return self.area_so_far()
+
+    def check_weights(self) -> None:
+        if self.model is None:
+            return
+        for name, param in self.model.policy.named_parameters():
+            if not bool(param.detach().isfinite().all()):
+                raise Diverged(f"diverged: non-finite weights in {name}")
+
+
+_LIVE: dict[int, TrialProgress] = {}  # trial number -> progress, for the callback below
+
+
+class TrialReportCallback(BaseCallback):
+    """tune.py's own callback: feeds a live trial's :class:`TrialProgress` from the episodes'
+    Tennis scores (``info["episode_score"]``, as :class:`~sb3_tennis.callbacks.TennisScoreCallback`
+    reads them) and reports to Optuna. A trial's YAML entry lists it under ``callback:`` with the
+    trial's number; it only works inside the tune.py process that runs that trial."""
+
+    def __init__(self, trial: int, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        if trial not in _LIVE:
+            raise ValueError(
+                f"no live tune.py trial {trial} in this process (TrialReportCallback is tune.py's)"
+            )
+        self.progress = _LIVE[trial]
+
+    def _on_step(self) -> bool:
+        p = self.progress
+        p.model = self.model
+        actions = self.locals.get("actions")
+        if actions is not None and not np.isfinite(actions).all():
+            raise Diverged("diverged: non-finite actions")
+        p.timesteps += self.training_env.num_envs
+        for info in self.locals.get("infos", ()):
+            if "episode_score" in info:
+                score = float(info["episode_score"])
+                if not math.isfinite(score):
+                    raise Diverged(f"diverged: episode score {score}")
+                p.tracker.add(score)
+        while p.due():
+            p.record_point()
+        return len(p.curve) < p.points  # the budget is spent (the independent view's phases overrun it)
+
+
+@dataclass(frozen=True)
+class StudySetup:
+    """What a study compares trials on; stored with the study and checked when it is joined."""
+
+    view: str
+    algo: str
+    obs: str
+    n_timesteps: int
+    objective: str = OBJECTIVE
+
+
+def run_trial(trial: optuna.Trial, setup: StudySetup, seed: int, folder: Path) -> float:
+    """Train the trial's entry through the training command; the objective's value."""
+    from sb3_tennis.train import train
+
+    entry = build_entry(setup.view, setup.algo, SAMPLE_PARAMS[setup.algo](trial, setup.view))
+    trial.set_user_attr("entry", entry)
+    trial.set_user_attr("worker", worker_name())
+    trials = folder / "trials"
+    trials.mkdir(parents=True, exist_ok=True)
+    config = trials / f"{trial.number}.yml"
+    run_entry = {
+        **entry,
+        "callback": [*entry.get("callback", []), {REPORT_CALLBACK: {"trial": trial.number}}],
+    }
+    header = f"# tune.py trial {trial.number} (its own callback included: not an entry to train with)\n"
+    config.write_text(header + yaml.safe_dump({ENV_IDS[setup.view]: run_entry}, sort_keys=False))
+
+    progress = _LIVE[trial.number] = TrialProgress(trial, setup.n_timesteps)
+    run_dir = Path(tempfile.mkdtemp(prefix=f"{trial.number}-run-", dir=trials))
+    try:
+        summary = train(
+            Setup(
+                setup.view,
+                setup.algo,
+                setup.obs,
+                seed=seed,
+                config=str(config),
+                total_timesteps=setup.n_timesteps,
+                stop_on_solved=True,
+            ),
+            out=run_dir,
+            progress_bar=False,
+            verbose=0,
+        )
+    except optuna.TrialPruned as e:
+        trial.set_user_attr("pruned", str(e))
+        raise
+    except Exception as e:
+        try:
+            progress.check_weights()
+        except Diverged as d:  # an error of a run gone NaN (e.g. the score callback's): pruned
+            trial.set_user_attr("pruned", f"{d} ({type(e).__name__}: {e})")
+            raise d from e
+        raise
+    finally:
+        trial.set_user_attr("timesteps", progress.timesteps)
+        trial.set_user_attr("episodes", progress.tracker.episodes)
+        _LIVE.pop(trial.number, None)
+        if (run_dir / "scores.csv").exists():
+            shutil.copy(run_dir / "scores.csv", trials / f"{trial.number}.csv")
+        shutil.rmtree(run_dir, ignore_errors=True)
+    value = progress.finish()
+    for key in ("solved_at", "best_mean", "env_steps"):
+        trial.set_user_attr(key, summary[key])
+    return value
+
+
+def worker_name() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+# --- storages, samplers, pruners ----------------------------------------------------------------
+
+
+class TuneError(ValueError):
+    """Bad input, refused before any training."""
+
+
+def open_storage(
+    spec: str, heartbeat_interval: int = 30, grace_period: int | None = None, max_retry: int | None = 3
+) -> optuna.storages.BaseStorage:
+    """A journal file (a path), or a database URL checked to be reachable first."""
+    if "://" not in spec:
+        path = Path(spec)
+        if path.is_dir():
+            raise TuneError(f"storage {spec!r} is a directory; give a journal file path or a database URL")
+        from optuna.storages.journal import JournalFileBackend, JournalStorage
+
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return JournalStorage(JournalFileBackend(str(path)))
+
+    import sqlalchemy
+    from sqlalchemy.exc import ArgumentError, NoSuchModuleError, SQLAlchemyError
+
+    try:
+        url = sqlalchemy.engine.make_url(spec)
+        backend = url.get_backend_name()
+    except (ArgumentError, ValueError) as e:
+        raise TuneError(f"malformed storage URL {spec!r}: {e}") from e
+    shown = url.render_as_string(hide_password=True)
+    if backend not in ("sqlite", "postgresql", "mysql"):
+        raise TuneError(
+            f"storage URL {shown!r}: unsupported scheme {url.drivername!r}; expected a journal file path, "
+            "sqlite:///FILE, postgresql://USER@HOST/DB or mysql://USER@HOST/DB"
+        )
+    if url.drivername in DRIVERS:  # no driver named: the one installed (SQLAlchemy 2.1 wants psycopg 3)
+        for driver, module in DRIVERS[url.drivername]:
+            if importlib.util.find_spec(module) is not None:
+                url = url.set(drivername=f"{backend}+{driver}")
+                break
+        else:
+            raise TuneError(
+                f"storage URL {shown!r}: no {backend} driver; pip install {DRIVER_PACKAGES[backend]}"
+            )
+    engine_kwargs: dict[str, Any] = {}
+    if backend == "sqlite":
+        db = url.database or ""
+        if db and db != ":memory:" and not Path(db).resolve().parent.is_dir():
+            raise TuneError(f"storage URL {shown!r}: folder {str(Path(db).parent)!r} does not exist")
+    else:
+        engine_kwargs = {"connect_args": {"connect_timeout": CONNECT_TIMEOUT}, "pool_pre_ping": True}
+    try:
+        engine = sqlalchemy.create_engine(url, **engine_kwargs)
+        with engine.connect() as connection:
+            connection.execute(sqlalchemy.text("SELECT 1"))
+        engine.dispose()
+    except (ImportError, NoSuchModuleError) as e:
+        raise TuneError(f"storage URL {shown!r}: no database driver ({e})") from e
+    except SQLAlchemyError as e:
+        reason = str(getattr(e, "orig", None) or e).strip().splitlines()[0]
+        raise TuneError(f"cannot connect to storage {shown!r}: {reason}") from e
+
+    with warnings.catch_warnings():  # heartbeats and their retry callback are "experimental"
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        callback = optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=max_retry)
+    for attempt in range(3):  # workers starting together may race to create the tables
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+                return optuna.storages.RDBStorage(
+                    url.render_as_string(hide_password=False),
+                    engine_kwargs=engine_kwargs,
+                    heartbeat_interval=heartbeat_interval,
+                    grace_period=grace_period,
+                    heartbeat_stale_trial_callback=callback,
+                )
+        except SQLAlchemyError as e:
+            if attempt == 2:
+                raise TuneError(f"storage {shown!r}: {str(e).splitlines()[0]}") from e
+            time.sleep(1.0 + attempt)
+    raise AssertionError("unreachable")
+
+
+def shown_storage(spec: str) -> str:
+    if "://" not in spec:
+        return spec
+    import sqlalchemy
+
+    return sqlalchemy.engine.make_url(spec).render_as_string(hide_password=True)
+
+
+SAMPLER_NEEDS = {"cmaes": "cmaes", "gp": "scipy", "qmc": "scipy"}  # sampler -> the package it needs
+SAMPLERS = ("tpe", "random", "cmaes", "gp", "qmc")
+PRUNERS = ("median", "hyperband", "none")
+
+
+def make_sampler(name: str, seed: int | None, n_startup_trials: int) -> optuna.samplers.BaseSampler:
+    if name not in SAMPLERS:
+        raise TuneError(f"unknown sampler {name!r}; expected one of {list(SAMPLERS)}")
+    if name in SAMPLER_NEEDS:
+        try:
+            __import__(SAMPLER_NEEDS[name])
+        except ImportError as e:
+            raise TuneError(
+                f"sampler {name!r} needs the {SAMPLER_NEEDS[name]!r} package: pip install {e.name}"
+            ) from e
+    s = optuna.samplers
+    return {
+        "tpe": lambda: s.TPESampler(n_startup_trials=n_startup_trials, seed=seed, constant_liar=True),
+        "random": lambda: s.RandomSampler(seed=seed),
+        "cmaes": lambda: s.CmaEsSampler(n_startup_trials=n_startup_trials, seed=seed),
+        "gp": lambda: s.GPSampler(n_startup_trials=n_startup_trials, seed=seed),
+        "qmc": lambda: s.QMCSampler(seed=seed),
+    }[name]()
+
+
+def make_pruner(name: str, n_startup_trials: int) -> optuna.pruners.BasePruner:
+    if name not in PRUNERS:
+        raise TuneError(f"unknown pruner {name!r}; expected one of {list(PRUNERS)}")
+    if name == "median":
+        return optuna.pruners.MedianPruner(n_startup_trials, n_warmup_steps=OBJECTIVE_POINTS // 4)
+    if name == "hyperband":
+        return optuna.pruners.HyperbandPruner(
+            min_resource=2, max_resource=OBJECTIVE_POINTS, reduction_factor=3
+        )
+    return optuna.pruners.NopPruner()
+
+
+def sampler_seed(seed: int) -> int:
+    """The sampler's seed: ``seed`` mixed with the process id, so that workers started together
+    (same --seed) do not propose the same parameters."""
+    return int(np.random.SeedSequence([seed, os.getpid()]).generate_state(1)[0])
+
+
+def open_study(
+    storage: optuna.storages.BaseStorage,
+    name: str,
+    setup: StudySetup,
+    sampler: optuna.samplers.BaseSampler | None = None,
+    pruner: optuna.pruners.BasePruner | None = None,
+) -> optuna.Study:
+    """Create the study, or join it; refuse one made for another setup."""
+    study = optuna.create_study(
+        storage=storage,
+        study_name=name,
+        direction="maximize",
+        sampler=sampler,
+        pruner=pruner,
+        load_if_exists=True,
+    )
+    wanted = asdict(setup)
+    has_trials = bool(study.get_trials(deepcopy=False))  # before the attrs: tune.py sets them first
+    stored = study.user_attrs.get("setup")
+    if study.direction != optuna.study.StudyDirection.MAXIMIZE:
+        raise TuneError(
+            f"study {name!r} exists and minimises; tune.py's studies maximise: pick another --study-name"
+        )
+    if stored is None:
+        if has_trials:
+            raise TuneError(
+                f"study {name!r} exists, with trials, but was not made by tune.py: pick another --study-name"
+            )
+        study.set_user_attr("setup", wanted)
+    elif stored != wanted:
+        diff = ", ".join(
+            f"{k}={stored.get(k)!r} (not {v!r})" for k, v in wanted.items() if stored.get(k) != v
+        )
+        raise TuneError(f"study {name!r} exists with a different setup: {diff}; pick another --study-name")
+    return study
+
+
+# --- output -------------------------------------------------------------------------------------
+
+
+def trial_line(trial: optuna.trial.FrozenTrial) -> str:
+    state = trial.state.name
+    if trial.state == optuna.trial.TrialState.COMPLETE:
+        value = f"value {trial.value:.4f}"
+    elif trial.intermediate_values:
+        step = max(trial.intermediate_values)
+        value = f"at point {step}/{OBJECTIVE_POINTS}: {trial.intermediate_values[step]:.4f}"
+    else:
+        value = "no value"
+    seconds = trial.duration.total_seconds() if trial.duration else float("nan")
+    retry = trial.system_attrs.get("failed_trial")
+    note = f" (retry of trial {retry})" if retry is not None else ""
+    why = f" [{trial.user_attrs['pruned']}]" if state == "PRUNED" and "pruned" in trial.user_attrs else ""
+    params = format_params(trial.params)
+    return f"trial {trial.number} {state}{note} {value} in {seconds:.1f} s{why}; params {params}"
+
+
+def format_params(params: dict[str, Any]) -> str:
+    return ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in params.items())
+
+
+def best_trial(study: optuna.Study) -> optuna.trial.FrozenTrial | None:
+    complete = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
+    return max(complete, key=lambda t: t.value) if complete else None
+
+
+def write_plots(study: optuna.Study, folder: Path) -> list[str]:
+    """Optimisation history and parameter importances as PNGs; what was written."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from optuna.visualization.matplotlib import plot_optimization_history, plot_param_importances
+
+    folder.mkdir(parents=True, exist_ok=True)
+    written = []
+    n_complete = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)))
+    for name, plot, needs in (
+        ("optimization_history.png", plot_optimization_history, 1),
+        ("param_importances.png", plot_param_importances, 2),
+    ):
+        if n_complete < needs:
+            print(f"{name}: needs {needs} complete trial(s), the study has {n_complete}")
+            continue
+        try:
+            ax = plot(study)
+            ax.figure.set_size_inches(9, 5.5)
+            ax.figure.tight_layout()
+            ax.figure.savefig(folder / name, dpi=100)
+            plt.close(ax.figure)
+            written.append(str(folder / name))
+        except (ValueError, RuntimeError) as e:
+            print(f"{name}: not written ({e})")
+    return written
+
+
+def export_entry(study: optuna.Study, trial: optuna.trial.FrozenTrial, setup: StudySetup, path: Path) -> None:
+    """The trial's hyperparameters as a zoo_configs-style file: one entry, keyed by the view's env id."""
+    entry = trial.user_attrs.get("entry")
+    if entry is None:  # a trial added by hand: rebuild its entry from its parameters
+        entry = build_entry(
+            setup.view,
+            setup.algo,
+            SAMPLE_PARAMS[setup.algo](optuna.trial.FixedTrial(trial.params), setup.view),
+        )
+    header = (
+        f"# {setup.algo.upper()} on the {setup.view} view ({setup.obs} observations), tuned by tune.py:\n"
+        f"# study {study.study_name!r}, trial {trial.number}, objective {trial.value:.4f}\n"
+        f"# ({OBJECTIVE}: area under the 100-episode mean score, {setup.n_timesteps} timesteps per trial).\n"
+        f"# Train: python -m sb3_tennis.train --view {setup.view} --algo {setup.algo} --obs {setup.obs} "
+        f"--config {path}\n"
+    )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(header + yaml.safe_dump({ENV_IDS[setup.view]: entry}, sort_keys=False))
+
+
+# --- command line -------------------------------------------------------------------------------
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="tune.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("--view", default="shared", help=f"one of {list(VIEWS)} (default shared)")
+    p.add_argument(
+        "--algo",
+        default="td3",
+        help=f"one of {[a for a in algorithms() if a in SAMPLE_PARAMS]} (default td3)",
+    )
+    p.add_argument("--obs", default="local", help=f"one of {list(OBS)} (default local)")
+    p.add_argument(
+        "--n-trials", type=int, default=10, help="trials this process runs (default 10; 0: report only)"
+    )
+    p.add_argument(
+        "--n-timesteps",
+        type=int,
+        default=100_000,
+        help="budget per trial, in model timesteps (default 100000)",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="seed of every trial's training; with the process id, of the sampler",
+    )
+    p.add_argument(
+        "--storage",
+        default=DEFAULT_STORAGE,
+        help=f"journal file path or database URL (default {DEFAULT_STORAGE})",
+    )
+    p.add_argument("--study-name", default=None, help="default: <view>-<algo>-<obs>-<n-timesteps>")
+    p.add_argument("--sampler", default="tpe", help=f"one of {list(SAMPLERS)} (default tpe)")
+    p.add_argument("--pruner", default="median", help=f"one of {list(PRUNERS)} (default median)")
+    p.add_argument(
+        "--n-startup-trials",
+        type=int,
+        default=5,
+        help="trials before the sampler and the median pruner act (default 5)",
+    )
+    p.add_argument(
+        "--export", default=None, metavar="PATH", help="write the best trial's hyperparameters as a zoo entry"
+    )
+    p.add_argument(
+        "--out", default=None, help="the study's folder: plots, trials/ (default studies/<study-name>)"
+    )
+    p.add_argument(
+        "--heartbeat-interval",
+        type=int,
+        default=30,
+        help="database storages: seconds between heartbeats (default 30)",
+    )
+    p.add_argument(
+        "--grace-period",
+        type=int,
+        default=None,
+        help="database storages: seconds without a heartbeat before a trial is FAIL and retried "
+        "(default 2 x interval)",
+    )
+    p.add_argument(
+        "--max-retry",
+        type=int,
+        default=3,
+        help="database storages: retries of a trial whose worker died (default 3)",
+    )
+    p.add_argument("--no-progress-bar", action="store_true")
+    return p  # fmt: skip
+
+
+def check_args(args: argparse.Namespace) -> StudySetup:
+    """Refuse bad values before touching the storage."""
+    accepted = algorithms()
+    if args.algo not in accepted:
+        raise TuneError(f"unknown algo {args.algo!r}; expected one of {list(accepted)}")
+    if args.algo not in SAMPLE_PARAMS:
+        raise TuneError(
+            f"algo {args.algo!r} has no search space yet "
+            f"(sb3_tennis.tuning.SAMPLE_PARAMS has {list(SAMPLE_PARAMS)})"
+        )
+    Setup(args.view, args.algo, args.obs).check()
+    for flag in ("n_trials", "n_startup_trials", "max_retry"):
+        if getattr(args, flag) < 0:
+            raise TuneError(f"--{flag.replace('_', '-')} {getattr(args, flag)}: must be >= 0")
+    for flag in ("n_timesteps", "heartbeat_interval"):
+        if getattr(args, flag) <= 0:
+            raise TuneError(f"--{flag.replace('_', '-')} {getattr(args, flag)}: must be > 0")
+    if args.grace_period is not None and args.grace_period <= 0:
+        raise TuneError(f"--grace-period {args.grace_period}: must be > 0")
+    return StudySetup(args.view, args.algo, args.obs, args.n_timesteps)
+
+
+def tune(argv: list[str] | None = None) -> dict[str, Any]:
+    """The command, without the exit: returns the summary it prints last. Raises TuneError."""
+    args = parser().parse_args(argv)
+    setup = check_args(args)
+    sampler = make_sampler(args.sampler, sampler_seed(args.seed), args.n_startup_trials)
+    pruner = make_pruner(args.pruner, args.n_startup_trials)
+    name = args.study_name or f"{setup.view}-{setup.algo}-{setup.obs}-{setup.n_timesteps}"
+    storage = open_storage(args.storage, args.heartbeat_interval, args.grace_period, args.max_retry)
+    study = open_study(storage, name, setup, sampler, pruner)
+    folder = Path(args.out or f"studies/{name}")
+    print(
+        f"study {name!r} in {shown_storage(args.storage)}: {len(study.trials)} trials so far; "
+        f"{args.n_trials} more of {setup.n_timesteps} timesteps "
+        f"({setup.view} view, {setup.algo}, {setup.obs} observations)",
+        flush=True,
+    )
+
+    ran: list[int] = []
+
+    def after_trial(study: optuna.Study, trial: optuna.trial.FrozenTrial) -> None:
+        ran.append(trial.number)
+        from tqdm.auto import tqdm
+
+        tqdm.write(trial_line(trial), file=sys.stdout)
+        sys.stdout.flush()
+
+    interrupted = False
+    if args.n_trials:
+        try:
+            study.optimize(
+                lambda trial: run_trial(trial, setup, args.seed, folder),
+                n_trials=args.n_trials,
+                callbacks=[after_trial],
+                catch=(Exception,),  # a trial that errors is FAIL; the study goes on
+                gc_after_trial=True,
+                show_progress_bar=not args.no_progress_bar,
+            )
+        except KeyboardInterrupt:
+            interrupted = True
+            print("interrupted: the trial in progress is FAIL; the finished ones are in the study")
+
+    finished = study.get_trials(
+        deepcopy=False, states=(optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
+    )
+    best = best_trial(study)
+    summary: dict[str, Any] = {
+        "study": name,
+        "storage": shown_storage(args.storage),
+        "setup": asdict(setup),
+        "worker": worker_name(),
+        "ran": ran,
+        "trials": len(study.trials),
+        "finished": sorted(t.number for t in finished),
+        "best": None,
+        "plots": [],
+        "export": None,
+        "interrupted": interrupted,
+    }
+    if best is None:
+        print("no complete trial yet: no best trial")
+    else:
+        summary["best"] = {"number": best.number, "value": best.value, "params": best.params}
+        print(
+            f"best: trial {best.number} of {len(finished)} finished, value {best.value:.4f}; "
+            f"params {format_params(best.params)}"
+        )
+    summary["plots"] = write_plots(study, folder)
+    if args.export:
+        if best is None:
+            raise TuneError(f"--export {args.export}: study {name!r} has no complete trial to export")
+        export_entry(study, best, setup, Path(args.export))
+        summary["export"] = args.export
+        print(
+            f"exported trial {best.number} to {args.export}: python -m sb3_tennis.train --view {setup.view} "
+            f"--algo {setup.algo} --obs {setup.obs} --config {args.export}"
+        )
+    return summary
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)  # tune.py prints its own line per trial
+    try:
+        summary = tune(argv)
+    except TuneError as e:
+        sys.exit(f"error: {e}")
+    except ValueError as e:  # the training command's own refusals (Setup.check, ...)
+        sys.exit(f"error: {e}")
+    print(json.dumps(summary), flush=True)
+    return summary
+
+
+if __name__ == "__main__":
+    main()

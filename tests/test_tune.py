@@ -1,0 +1,361 @@
+"""tune.py: Optuna studies on the embedded journal and on the CI's PostgreSQL, bad input, the export.
+
+The PostgreSQL tests need the server that CI runs on 127.0.0.1:5432 (``.ci/run`` starts it); they
+fail, not skip, without it. ``TUNE_TEST_POSTGRES`` overrides the URL.
+"""
+
+import csv
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+import optuna
+import pytest
+import yaml
+from optuna.trial import TrialState
+from rl_zoo3.exp_manager import ExperimentManager
+from stable_baselines3 import TD3
+
+from sb3_tennis import tuning, zoo
+from sb3_tennis.callbacks import ActionNoiseCallback
+from sb3_tennis.config import accepted_keys, read_entry, resolve
+from sb3_tennis.train import ENV_IDS, VIEWS, algorithms, make_env
+from sb3_tennis.train import main as train_main
+
+ROOT = Path(__file__).resolve().parents[1]
+PG_URL = os.environ.get("TUNE_TEST_POSTGRES", "postgresql://postgres@127.0.0.1:5432/test")
+BUDGET = 300  # timesteps per trial
+FAST = ["--n-timesteps", str(BUDGET), "--no-progress-bar"]
+
+
+def objective_from_scores(csv_path, budget, rows):
+    """The objective recomputed from the run's own scores.csv (TennisScoreCallback's rows): the
+    shared view steps 2 rows (timesteps) per court step; a point is taken after the VecEnv step
+    that reaches k/20 of the budget."""
+    with open(csv_path, newline="") as f:
+        episodes = [(2 * int(r["steps"]), float(r["score"])) for r in csv.DictReader(f)]
+    points = []
+    for k in range(1, tuning.OBJECTIVE_POINTS + 1):
+        t_k = math.ceil(k * budget / tuning.OBJECTIVE_POINTS / rows) * rows
+        done = [score for t, score in episodes if t <= t_k]
+        points.append(float(np.mean(done[-100:])) if done else 0.0)
+    return float(np.mean(points))
+
+
+@pytest.fixture(scope="module")
+def tiny_study(tmp_path_factory):
+    """Two trials on the default storage (a journal file under ./studies), with --export."""
+    folder = tmp_path_factory.mktemp("tune")
+    cwd = os.getcwd()
+    os.chdir(folder)
+    try:
+        summary = tuning.main(
+            ["--view", "shared", "--algo", "td3", "--n-trials", "2", "--export", "tuned.yml", *FAST]
+        )
+    finally:
+        os.chdir(cwd)
+    return folder, summary
+
+
+def load(folder, summary):
+    storage = tuning.open_storage(str(folder / tuning.DEFAULT_STORAGE))
+    return optuna.load_study(study_name=summary["study"], storage=storage)
+
+
+def test_tiny_study_reports_its_objective_writes_plots_and_export(tiny_study):
+    folder, summary = tiny_study
+    assert summary["study"] == f"shared-td3-local-{BUDGET}" and summary["ran"] == [0, 1]
+    study = load(folder, summary)
+    assert study.user_attrs["setup"] == {
+        "view": "shared",
+        "algo": "td3",
+        "obs": "local",
+        "n_timesteps": BUDGET,
+        "objective": tuning.OBJECTIVE,
+    }
+    trials = study.get_trials()
+    assert [t.state for t in trials] == [TrialState.COMPLETE] * 2
+    for t in trials:
+        # reported during training at 20 points; the value is the last report
+        assert sorted(t.intermediate_values) == list(range(1, tuning.OBJECTIVE_POINTS + 1))
+        assert t.value == pytest.approx(t.intermediate_values[tuning.OBJECTIVE_POINTS])
+        scores = folder / "studies" / summary["study"] / "trials" / f"{t.number}.csv"
+        rows = 2 * t.params["n_courts"]
+        assert t.value == pytest.approx(objective_from_scores(scores, BUDGET, rows), abs=1e-9)
+        assert t.user_attrs["episodes"] == len(scores.read_text().splitlines()) - 1 > 0
+        assert t.user_attrs["timesteps"] == math.ceil(BUDGET / rows) * rows  # the budget, to a VecEnv step
+        assert t.user_attrs["worker"].endswith(f":{os.getpid()}")
+    best = max(trials, key=lambda t: t.value)
+    assert summary["best"]["number"] == best.number and summary["best"]["value"] == best.value
+    for name in ("optimization_history.png", "param_importances.png"):
+        png = folder / "studies" / summary["study"] / name
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    assert (folder / "tuned.yml").is_file()
+
+
+def test_running_again_adds_trials_to_the_same_study(tiny_study, capsys, monkeypatch):
+    folder, first = tiny_study
+    monkeypatch.chdir(folder)
+    summary = tuning.main(["--view", "shared", "--algo", "td3", "--n-trials", "1", *FAST])
+    assert "2 trials so far" in capsys.readouterr().out
+    assert summary["study"] == first["study"] and summary["ran"] == [2] and summary["trials"] == 3
+    study = load(folder, summary)
+    assert [t.number for t in study.get_trials(states=(TrialState.COMPLETE,))] == [0, 1, 2]
+    # the first two trials are untouched
+    assert study.trials[first["best"]["number"]].value == first["best"]["value"]
+
+
+def test_exported_entry_loads_in_the_config_loader_and_trains(tiny_study, tmp_path, capsys, monkeypatch):
+    folder, summary = tiny_study
+    export = folder / "tuned.yml"
+    name, entry = read_entry(export, ENV_IDS["shared"])
+    hp = resolve(entry, TD3)  # refuses any key that is neither rl_zoo3's nor TD3's
+    assert set(entry) <= set(accepted_keys(TD3))
+    best = load(folder, summary).best_trial
+    p = best.params
+    assert entry["learning_rate"] == p["learning_rate"] and entry["tau"] == p["tau"]
+    assert entry["gamma"] == pytest.approx(1 - p["one_minus_gamma"])
+    assert (
+        entry["env_kwargs"] == {"n_courts": p["n_courts"]} and hp.algo_kwargs["batch_size"] == p["batch_size"]
+    )
+    assert hp.algo_kwargs["policy_kwargs"] == {"net_arch": tuning.NET_ARCHS[p["net_arch"]]}
+    assert entry["policy_delay"] == p["policy_delay"] and isinstance(entry["n_timesteps"], int)
+    ((cls, kwargs),) = hp.callbacks  # the noise callback only
+    assert cls is ActionNoiseCallback and kwargs["sigma"] == p["noise_std"]
+    assert kwargs["noise_type"] == p["noise_type"] and kwargs["dt"] == 1.0
+    assert "TrialReportCallback" not in export.read_text()
+    # rl_zoo3 reads it as the project does (the shared view through the project's zoo entry point)
+    rl_zoo3 = zoo.rl_zoo3_reading("td3", ENV_IDS["shared"], export, manager_class=zoo.TennisExperimentManager)
+    assert rl_zoo3 == zoo.project_reading("td3", ENV_IDS["shared"], export)
+
+    # the training command, as the export's header says, for a tiny budget
+    command = next(line for line in export.read_text().splitlines() if line.startswith("# Train: "))
+    assert command.endswith("--view shared --algo td3 --obs local --config tuned.yml")
+    monkeypatch.chdir(folder)
+    argv = command.split("python -m sb3_tennis.train ")[1].split()
+    train_main([*argv, "--total-timesteps", "200", "--out", str(tmp_path / "run"), "--no-progress-bar"])
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["timesteps"] >= 200 and out["algo"] == "td3" and (tmp_path / "run" / "model.zip").is_file()
+    assert read_entry(tmp_path / "run" / "run.yml", "hyperparams")[1] == entry  # trained on the entry as is
+
+
+@pytest.mark.parametrize(
+    "algo, view",
+    [(a, v) for a in ("ddpg", "td3") for v in VIEWS] + [("maddpg", "joint")],
+)
+def test_every_search_space_gives_entries_that_build_a_model(algo, view, tmp_path):
+    """Two random samples per algorithm and view: the entry resolves and the model is built."""
+    assert set(tuning.SAMPLE_PARAMS) <= set(algorithms())
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=1), direction="maximize")
+    algo_class = algorithms()[algo]
+    for _ in range(2):
+        trial = study.ask()
+        entry = tuning.build_entry(view, algo, tuning.SAMPLE_PARAMS[algo](trial, view))
+        assert entry["learning_rate"] == trial.params["learning_rate"]
+        hp = resolve(entry, algo_class)
+        rows = 2 * hp.env_kwargs["n_courts"] if view == "shared" else hp.n_envs
+        assert rows == (2 * trial.params["n_courts"] if view == "shared" else trial.params["n_envs"])
+        assert entry["gradient_steps"] == max(
+            1, round(trial.params["updates_per_transition"] * entry["train_freq"] * rows)
+        )
+        env = make_env(view, "local", hp, 0, "player_0" if view == "independent" else None)
+        model = algo_class(hp.policy, env, device="cpu", **hp.algo_kwargs)
+        assert model.gamma == pytest.approx(1 - trial.params["one_minus_gamma"])
+        if view == "selfplay":  # the project's self-play callback stays in the entry
+            assert any("SelfPlayCallback" in tuning._callback_name(c) for c in entry["callback"])
+        if view in ("joint", "selfplay") and algo != "maddpg":  # gym views: plain rl_zoo3 reads it alike
+            conf = tmp_path / f"{trial.number}.yml"
+            conf.write_text(yaml.safe_dump({ENV_IDS[view]: entry}))
+            reading = zoo.rl_zoo3_reading(algo, ENV_IDS[view], conf, manager_class=ExperimentManager)
+            assert reading == zoo.project_reading(algo, ENV_IDS[view], conf)
+        env.close()
+        study.tell(trial, 0.0)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--view", "court"], "unknown view 'court'"),
+        (["--algo", "ppo"], "unknown algo 'ppo'; expected one of ['ddpg', 'td3'"),
+        (["--obs", "all"], "unknown obs 'all'"),
+        (["--sampler", "grid"], "unknown sampler 'grid'; expected one of ['tpe', 'random'"),
+        (
+            ["--pruner", "sometimes"],
+            "unknown pruner 'sometimes'; expected one of ['median', 'hyperband', 'none']",
+        ),
+        (["--n-timesteps", "0"], "--n-timesteps 0: must be > 0"),
+        (["--storage", "foo://host/db"], "storage URL 'foo://host/db': unsupported scheme 'foo'"),
+        (["--storage", "postgresql://u@host:port/db"], "malformed storage URL 'postgresql://u@host:port/db'"),
+        (["--storage", "sqlite:///no/such/folder/x.db"], "folder 'no/such/folder' does not exist"),
+        (
+            ["--storage", "postgresql://postgres:secret@127.0.0.1:1/test"],
+            "cannot connect to storage 'postgresql://postgres:***@127.0.0.1:1/test'",
+        ),
+    ],
+)
+def test_bad_input_fails_fast_naming_the_value(argv, message, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    start = time.perf_counter()
+    with pytest.raises(SystemExit) as e:
+        tuning.main([*FAST, "--n-trials", "1", *argv])
+    assert message in str(e.value.code) and str(e.value.code).startswith("error: ")
+    assert "secret" not in str(e.value.code)
+    assert time.perf_counter() - start < 10
+    assert not (tmp_path / "studies").exists()  # no storage made, nothing trained
+
+
+def test_a_study_of_another_setup_is_refused_before_training(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    tuning.main(["--study-name", "s", "--view", "shared", "--algo", "td3", "--n-trials", "0", *FAST])
+    with pytest.raises(SystemExit) as e:
+        tuning.main(["--study-name", "s", "--view", "joint", "--algo", "ddpg", "--n-trials", "1", *FAST])
+    assert (
+        "study 's' exists with a different setup: view='shared' (not 'joint'), algo='td3' (not 'ddpg')"
+        in str(e.value.code)
+    )
+    with pytest.raises(SystemExit) as e:  # another budget: another objective
+        tuning.main(["--study-name", "s", "--n-trials", "1", "--n-timesteps", "999", "--no-progress-bar"])
+    assert f"n_timesteps={BUDGET} (not 999)" in str(e.value.code)
+    study = optuna.load_study(study_name="s", storage=tuning.open_storage(tuning.DEFAULT_STORAGE))
+    assert study.trials == [] and not (tmp_path / "studies" / "s" / "trials").exists()
+
+
+def test_a_diverging_run_is_a_pruned_trial_and_the_study_goes_on(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    sample = tuning.SAMPLE_PARAMS["td3"]
+
+    def sample_or_explode(trial, view):
+        params = sample(trial, view)
+        if trial.number == 0:  # an absurd learning rate: the weights overflow to inf, then NaN
+            params.update(learning_rate=1e30, learning_starts=20, train_freq=1, gradient_steps=2)
+        return params
+
+    monkeypatch.setitem(tuning.SAMPLE_PARAMS, "td3", sample_or_explode)
+    summary = tuning.main(["--n-trials", "2", "--pruner", "none", *FAST])
+    study = load(tmp_path, summary)
+    assert [t.state for t in study.trials] == [TrialState.PRUNED, TrialState.COMPLETE]
+    assert study.trials[0].user_attrs["pruned"].startswith("diverged: non-finite")
+
+
+def test_the_pruner_stops_a_trial_during_training(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(tuning, "make_pruner", lambda name, n: optuna.pruners.ThresholdPruner(lower=10.0))
+    summary = tuning.main(["--n-trials", "1", "--n-timesteps", "2000", "--no-progress-bar"])
+    (trial,) = load(tmp_path, summary).trials
+    assert trial.state == TrialState.PRUNED and list(trial.intermediate_values) == [1]
+    rows = 2 * trial.params["n_courts"]  # stopped at the first point: 1/20 of the budget
+    assert trial.user_attrs["timesteps"] == math.ceil(2000 / tuning.OBJECTIVE_POINTS / rows) * rows
+
+
+# --- many workers on the CI's PostgreSQL ---------------------------------------------------------
+
+
+@pytest.fixture
+def pg_study():
+    """A fresh study name on the real PostgreSQL; deleted afterwards. Fails if it is unreachable."""
+    try:
+        tuning.open_storage(PG_URL)  # creates Optuna's tables, before workers race to
+    except tuning.TuneError as e:
+        pytest.fail(f"PostgreSQL is needed for this test (CI starts it in .ci/run): {e}")
+    name = f"test-tune-{uuid.uuid4().hex[:10]}"
+    storage = tuning.open_storage(PG_URL)
+    yield name, storage
+    try:
+        optuna.delete_study(study_name=name, storage=storage)
+    except KeyError:
+        pass
+
+
+def worker(name, tmp_path, n_trials, *extra):
+    cmd = [sys.executable, str(ROOT / "tune.py"), "--storage", PG_URL, "--study-name", name]
+    cmd += ["--n-trials", str(n_trials), "--pruner", "none", "--out", str(tmp_path / "study"), *FAST, *extra]
+    return subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def finish(proc, timeout=150):
+    out, err = proc.communicate(timeout=timeout)
+    assert proc.returncode == 0, err[-3000:]
+    return json.loads(out.strip().splitlines()[-1]), out
+
+
+def pg_trials(name, storage):
+    try:
+        return optuna.load_study(study_name=name, storage=storage).get_trials()
+    except KeyError:  # not created yet
+        return []
+
+
+def test_two_workers_share_one_postgres_study(pg_study, tmp_path):
+    pg_study, storage = pg_study
+    procs = [worker(pg_study, tmp_path, 2), worker(pg_study, tmp_path, 2)]
+    (a, _), (b, _) = [finish(p) for p in procs]
+    trials = pg_trials(pg_study, storage)
+    assert len(trials) == 4 and all(t.state == TrialState.COMPLETE for t in trials)
+    # every trial was run by one worker: the one that says so, and no other
+    assert sorted(a["ran"] + b["ran"]) == [0, 1, 2, 3] and not set(a["ran"]) & set(b["ran"])
+    for summary in (a, b):
+        for number in summary["ran"]:
+            assert trials[number].user_attrs["worker"] == summary["worker"]
+    assert len({json.dumps(t.params, sort_keys=True) for t in trials}) == 4  # the workers sample apart
+    # each sees the best over every trial finished when it ended, the other worker's included
+    for summary in (a, b):
+        seen = [trials[n] for n in summary["finished"]]
+        assert set(summary["ran"]) <= set(summary["finished"])
+        assert summary["best"]["value"] == max(t.value for t in seen)
+    last = max((a, b), key=lambda s: len(s["finished"]))
+    assert last["finished"] == [0, 1, 2, 3]
+    assert last["best"]["number"] == max(trials, key=lambda t: t.value).number
+
+
+def test_a_killed_workers_trial_fails_and_is_retried_by_the_survivor(pg_study, tmp_path):
+    pg_study, storage = pg_study
+    heartbeat = ["--heartbeat-interval", "1", "--grace-period", "2"]
+    n_survivor = 4
+    victim = worker(pg_study, tmp_path, 10, *heartbeat)
+    survivor = worker(pg_study, tmp_path, n_survivor, *heartbeat)
+
+    def of(proc, trials, state):
+        return [
+            t for t in trials if t.state == state and t.user_attrs.get("worker", "").endswith(f":{proc.pid}")
+        ]
+
+    deadline = time.monotonic() + 120
+    while True:  # the moment: both in a trial, some trial finished, the survivor has trials to go
+        assert time.monotonic() < deadline and victim.poll() is None, "no moment to kill the worker"
+        trials = pg_trials(pg_study, storage)
+        running, survivor_done = (
+            of(victim, trials, TrialState.RUNNING),
+            of(survivor, trials, TrialState.COMPLETE),
+        )
+        done_before = {t.number: t.value for t in trials if t.state == TrialState.COMPLETE}
+        if running and done_before and of(survivor, trials, TrialState.RUNNING):
+            if len(survivor_done) > n_survivor - 2:
+                pytest.fail("the survivor got too far ahead to test a retry")
+            break
+        time.sleep(0.2)
+    # Kill the victim mid-trial. The survivor pauses past the grace period (a slow trial, as it
+    # were), so that the victim's heartbeat is stale when the survivor asks for its next trial.
+    survivor.send_signal(signal.SIGSTOP)
+    victim.send_signal(signal.SIGKILL)
+    victim.wait()
+    time.sleep(3.5)
+    survivor.send_signal(signal.SIGCONT)
+    (killed,) = running
+    summary, out = finish(survivor)
+    trials = pg_trials(pg_study, storage)
+    assert trials[killed.number].state == TrialState.FAIL
+    (retry,) = [t for t in trials if t.system_attrs.get("failed_trial") == killed.number]
+    assert retry.state == TrialState.COMPLETE and retry.params == killed.params
+    assert retry.user_attrs["worker"] == summary["worker"] != killed.user_attrs["worker"]
+    assert retry.number in summary["ran"] and len(summary["ran"]) == n_survivor
+    assert f"trial {retry.number} COMPLETE (retry of trial {killed.number})" in out
+    for number, value in done_before.items():  # no finished trial lost
+        assert trials[number].state == TrialState.COMPLETE and trials[number].value == value
+    assert not [t for t in trials if t.state in (TrialState.RUNNING, TrialState.WAITING)]
