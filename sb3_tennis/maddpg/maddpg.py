@@ -195,11 +195,15 @@ class MADDPG(TD3):
                 mixed = data.actions.unsqueeze(0).repeat(self.n_agents, 1, 1)  # (agents, batch, act)
                 for i, (lo, hi) in enumerate(slices):
                     mixed[i, :, lo:hi] = own[:, lo:hi]
+                # The critics are only differentiated through: freezing their weights here skips
+                # the weight-gradient half of their backward pass.
+                self.critic.requires_grad_(False)
                 q_own = self.critic.all_q(data.observations, mixed)[0]  # first twin, (batch, agents)
                 actor_loss = -q_own.mean(dim=0).sum()
                 actor_losses.append(actor_loss.item() / self.n_agents)
                 self.actor.optimizer.zero_grad()
                 actor_loss.backward()
+                self.critic.requires_grad_(True)
                 self.actor.optimizer.step()
                 polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
                 polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
