@@ -1,0 +1,298 @@
+"""benchmarks/compare_setups.py: the smoke mode end to end, resuming, the after-solve phase, and the
+numbers it derives from a run's scores."""
+
+import contextlib
+import io
+import json
+
+import pytest
+import yaml
+from PIL import Image
+from stable_baselines3.common.save_util import load_from_zip_file
+
+from benchmarks import compare_setups as cs
+from sb3_tennis.callbacks import CSV_FIELDS
+from sb3_tennis.train import Run
+
+
+def run_main(argv):
+    buffer = io.StringIO()
+    with contextlib.redirect_stdout(buffer):
+        cs.main(argv)
+    return buffer.getvalue()
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    out = tmp_path_factory.mktemp("smoke")
+    return out, run_main(["--smoke", "--out", str(out)])
+
+
+def model_files(folder, view):
+    names = ["player_0", "player_1"] if view == "independent" else [""]
+    return [Run.model_file(folder, name) for name in names]
+
+
+def test_smoke_trains_every_setup_and_writes_the_csv(smoke):
+    out, _ = smoke
+    with open(out / "runs.csv") as f:
+        assert f.readline().strip().split(",") == list(cs.CSV_COLUMNS)
+    rows = cs.read_csv(out / "runs.csv")
+    assert [r["setup"] for r in rows] == [s.name for s in cs.SETUPS]
+    for row, setup in zip(rows, cs.SETUPS):
+        folder = out / setup.name / "seed0"
+        assert (row["view"], row["algo"], row["obs"], row["seed"]) == (setup.view, setup.algo, setup.obs, "0")
+        assert row["config"] == (setup.config or "") and row["run_dir"] == str(folder)
+        assert row["status"] == "capped" and row["solved"] == "false" and row["cap"] == str(cs.SMOKE_CAP)
+        for empty in ("episodes_to_solve", "env_steps_to_solve", "wall_clock_to_solve_s", "collapsed"):
+            assert row[empty] == "", (setup.name, empty)
+        timesteps, env_steps = int(row["timesteps"]), int(row["env_steps"])
+        assert cs.SMOKE_CAP <= timesteps < cs.SMOKE_CAP + 2 * 16, setup.name
+        # SB3 timesteps are VecEnv rows: two per court on the shared view, one on the others
+        assert env_steps * (2 if setup.view == "shared" else 1) == timesteps, setup.name
+        scores = (folder / "scores.csv").read_text().splitlines()
+        assert int(row["episodes"]) == len(scores) - 1 > 0
+        assert float(row["final_mean_100"]) == pytest.approx(float(scores[-1].split(",")[3]), abs=1e-4)
+        # gradient steps: SB3's own loader agrees, summed over the independent view's two learners
+        updates = [
+            load_from_zip_file(p, load_data=True)[0]["_n_updates"] for p in model_files(folder, setup.view)
+        ]
+        assert all(u > 0 for u in updates) and int(row["gradient_steps"]) == sum(updates), setup.name
+        run = yaml.safe_load((folder / "run.yml").read_text())
+        assert run["hyperparams"]["policy_kwargs"] == "dict(net_arch=[16])"  # the smoke's tiny networks
+        assert run["setup"]["view"] == setup.view and run["setup"]["algo"] == setup.algo
+    matd3 = yaml.safe_load((out / "matd3" / "seed0" / "run.yml").read_text())["hyperparams"]
+    assert matd3["twin_critics"] is True and matd3["policy_delay"] == 2  # the matd3 entry, not the default
+    seed_report = yaml.safe_load((out / "seed-report" / "seed0" / "run.yml").read_text())["hyperparams"]
+    assert seed_report["tau"] == 0.001 and seed_report["learning_rate"] == 1e-4
+
+
+def test_smoke_writes_valid_plots_and_a_table_that_parses(smoke):
+    out, printed = smoke
+    for name in ("learning_curves.png", "episodes_to_solve.png"):
+        with Image.open(out / name) as image:
+            assert image.format == "PNG" and image.width >= 400 and image.height >= 300
+            image.verify()
+    table = (out / "summary.md").read_text()
+    assert table in printed
+    rows = cs.parse_markdown_table(table)
+    assert list(rows[0]) == list(cs.TABLE_COLUMNS)
+    assert [r["setup"] for r in rows] == [s.name for s in cs.SETUPS]
+    assert all(
+        r["solved"] == "0/1" and r["episodes to solve, median (range)"].startswith("unsolved") for r in rows
+    )
+
+
+def test_running_again_skips_finished_runs(smoke, monkeypatch):
+    out, _ = smoke
+    files = [
+        p for p in out.rglob("*") if p.is_file() and p.suffix in (".zip", ".pkl", ".csv", ".json", ".yml")
+    ]
+    files = [p for p in files if p.name != "runs.csv"]
+    before = {p: p.stat().st_mtime_ns for p in files}
+    csv_before = (out / "runs.csv").read_text()
+
+    def no_training(*args, **kwargs):
+        raise AssertionError("a finished run was trained again")
+
+    monkeypatch.setattr(cs, "train", no_training)
+    printed = run_main(["--smoke", "--out", str(out)])
+    assert printed.count("skipped") == len(cs.SETUPS)
+    assert {p: p.stat().st_mtime_ns for p in files} == before
+    assert (out / "runs.csv").read_text() == csv_before
+
+
+@pytest.fixture
+def spy(monkeypatch):
+    calls = []
+
+    def recording_train(setup, *args, **kwargs):
+        calls.append(kwargs)
+        return real(setup, *args, **kwargs)
+
+    real = cs.train
+    monkeypatch.setattr(cs, "train", recording_train)
+    return calls
+
+
+def test_an_unfinished_run_continues_from_its_checkpoint(tmp_path, spy):
+    setup = cs.BY_NAME["joint-td3"]
+    folder = cs.run_dir(tmp_path, setup.name, 0)
+    quiet = dict(smoke=True, after_solve=0, verbose=0, log=lambda *a: None)
+    assert cs.launch(setup, 0, tmp_path, cap=200, **quiet) == "started"
+    assert yaml.safe_load((folder / "run.yml").read_text())["setup"]["stop_on_solved"] is True
+    first = cs.read_run(folder)
+    assert first["status"] == "capped" and first["timesteps"] == 200
+    lines = (folder / "scores.csv").read_text().splitlines()
+
+    assert cs.launch(setup, 0, tmp_path, cap=400, **quiet) == "resumed"  # a higher cap: it goes on
+    assert spy[-1] == {"resume": folder, "progress_bar": False, "verbose": 0}
+    second = cs.read_run(folder)
+    assert second["status"] == "capped" and second["timesteps"] == 400 and second["cap"] == 400
+    assert second["episodes"] > first["episodes"] and second["gradient_steps"] > first["gradient_steps"]
+    after = (folder / "scores.csv").read_text().splitlines()
+    assert after[: len(lines)] == lines  # the same run, continued: its first episodes are kept as they were
+    episodes = [int(line.split(",")[0]) for line in after[1:]]
+    assert episodes == list(range(1, second["episodes"] + 1))
+    assert second["wall_clock_s"] >= first["wall_clock_s"]
+
+    calls = len(spy)
+    assert cs.launch(setup, 0, tmp_path, cap=400, **quiet) == "skipped"
+    assert cs.launch(setup, 0, tmp_path, cap=300, **quiet) == "skipped"  # done beyond a lower cap too
+    assert len(spy) == calls
+    with pytest.raises(ValueError, match="holds a smoke run"):
+        cs.launch(setup, 0, tmp_path, cap=400, smoke=False, verbose=0, log=lambda *a: None)
+
+
+def fake_solved_checkpoint(folder, episodes=100, score=0.6):
+    """Pretend the checkpointed run played ``episodes`` episodes of ``score``: solved at 100."""
+    rows = [",".join(CSV_FIELDS)] + [
+        f"{i},{4 * i},{score},{score},{0.01 * i:.2f}" for i in range(1, episodes + 1)
+    ]
+    (folder / "scores.csv").write_text("\n".join(rows) + "\n")
+    state = json.loads((folder / "checkpoint" / "state.json").read_text())
+    state["episodes"] = episodes
+    (folder / "checkpoint" / "state.json").write_text(json.dumps(state))
+
+
+@pytest.mark.parametrize("name", ["joint-td3", "independent-td3"])
+def test_after_solve_trains_on_that_many_episodes_and_keeps_the_solve(tmp_path, spy, name):
+    setup = cs.BY_NAME[name]
+    folder = cs.run_dir(tmp_path, name, 0)
+    quiet = dict(cap=cs.SMOKE_CAP, smoke=True, verbose=0, log=lambda *a: None)
+    cs.launch(setup, 0, tmp_path, after_solve=0, **quiet)
+    fake_solved_checkpoint(folder)
+    solved = cs.read_run(folder)
+    assert solved["status"] == "solved" and solved["episodes_to_solve"] == 100
+    assert solved["gradient_steps_to_solve"] == solved["gradient_steps"] > 0  # it stopped on the solve
+    assert solved["collapsed"] is None and solved["episodes_after_solve"] == 0
+    assert solved["wall_clock_to_solve_s"] == 1.0 and solved["env_steps_to_solve"] == 400
+
+    assert cs.launch(setup, 0, tmp_path, after_solve=5, **quiet) == "after-solve"
+    assert spy[-1]["resume"] == folder
+    row = cs.read_run(folder)
+    n_envs = setup.entry().get("n_envs", 8)
+    assert 105 <= row["episodes"] < 105 + n_envs  # stopped at the first step with 5 more episodes
+    assert row["episodes_after_solve"] == row["episodes"] - 100
+    assert row["episodes_to_solve"] == 100 and row["status"] == "solved"
+    assert row["gradient_steps_to_solve"] == solved["gradient_steps"] < row["gradient_steps"]
+    assert row["timesteps_to_solve"] == solved["timesteps"] < row["timesteps"]
+    assert row["collapsed"] is False and row["min_mean_after_solve"] > 0.5
+    doc = yaml.safe_load((folder / "run.yml").read_text())
+    assert doc["setup"]["stop_on_solved"] is False
+    assert {cs.STOP_CALLBACK: {"episode": 105}} in doc["hyperparams"]["callback"]
+
+    calls = len(spy)
+    assert cs.launch(setup, 0, tmp_path, after_solve=5, **quiet) == "skipped"
+    assert cs.launch(setup, 0, tmp_path, after_solve=0, **quiet) == "skipped"
+    assert len(spy) == calls
+
+
+def scores_csv(path, scores):
+    lines = [",".join(CSV_FIELDS)]
+    lines += [f"{i},{10 * i},{s},0,{0.5 * i}" for i, s in enumerate(scores, 1)]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def analyse(path):
+    from sb3_tennis.plot import read_scores
+
+    cols = read_scores(path)
+    return cs.analyse_scores(cols["score"], cols["steps"], cols["wall_clock"])
+
+
+def test_episodes_to_solve_and_collapse_of_a_scripted_run(tmp_path):
+    # 150 zeros, 100 ones: the trailing mean is 0.49 at episode 199 and 0.5 at 200
+    # (counted from the first episode, not from the 100th). Then 150 zeros: the window holds
+    # 350 - e ones at episode e > 250, below 0.25 from episode 326 on.
+    collapsing = analyse(scores_csv(tmp_path / "a.csv", [0.0] * 150 + [1.0] * 100 + [0.0] * 150))
+    assert collapsing["solved"] and collapsing["episodes_to_solve"] == 200
+    assert collapsing["env_steps_to_solve"] == 2000 and collapsing["wall_clock_to_solve_s"] == 100.0
+    assert collapsing["best_mean_100"] == 1.0 and collapsing["episodes"] == 400
+    assert collapsing["collapsed"] is True and collapsing["collapsed_at"] == 326
+    assert collapsing["min_mean_after_solve"] == 0.0 and collapsing["episodes_after_solve"] == 200
+    assert collapsing["final_mean_100"] == 0.0
+
+    holding = analyse(scores_csv(tmp_path / "b.csv", [0.0] * 150 + [1.0] * 100 + [0.5] * 100))
+    assert holding["episodes_to_solve"] == 200 and holding["collapsed"] is False
+    assert holding["collapsed_at"] is None and holding["min_mean_after_solve"] == 0.5
+
+    stopped = analyse(scores_csv(tmp_path / "c.csv", [0.0] * 150 + [1.0] * 50))  # stopped on the solve
+    assert stopped["episodes_to_solve"] == 200 and stopped["collapsed"] is None
+    assert stopped["episodes_after_solve"] == 0
+
+    # 0.1-point scores do not sum to exactly 0.5 in floats: still solved, as ScoreTracker says
+    tenths = analyse(scores_csv(tmp_path / "d.csv", [0.1, 0.9] * 50))
+    assert tenths["episodes_to_solve"] == 100
+
+    early = analyse(scores_csv(tmp_path / "e.csv", [2.6] * 99))  # fewer than 100 episodes: no mean yet
+    assert not early["solved"] and early["best_mean_100"] is None and early["episodes"] == 99
+
+
+def synthetic_rows(tmp_path):
+    """Rows of runs.csv for two setups, with their scores.csv, as collect() gives them."""
+    rows = []
+    plans = {
+        "shared-ddpg": [150, 170, 210, 260, 300],  # episodes of zeros before 100 of 1.0: solved at +50
+        "joint-td3": [300, 1000, None, None, None],  # None: 600 zeros, not solved within the cap
+    }
+    for name, plan in plans.items():
+        for seed, zeros in enumerate(plan):
+            folder = cs.run_dir(tmp_path, name, seed)
+            folder.mkdir(parents=True)
+            scores = [0.0] * 600 if zeros is None else [0.0] * zeros + [1.0] * 50
+            row = analyse(scores_csv(folder / "scores.csv", scores))
+            row.update(setup=name, seed=seed, run_dir=str(folder), gradient_steps_to_solve=None)
+            row["status"] = "solved" if row["solved"] else "capped"
+            if row["solved"]:
+                row["gradient_steps_to_solve"] = 4 * row["env_steps_to_solve"]
+            rows.append(row)
+    return rows
+
+
+def test_table_counts_unsolved_seeds_as_never_solving(tmp_path):
+    rows = cs.parse_markdown_table(cs.markdown_table(synthetic_rows(tmp_path)))
+    assert [r["setup"] for r in rows] == ["joint-td3", "shared-ddpg"]  # in the matrix's order
+    joint, shared = rows
+    assert shared["solved"] == "5/5" and shared["episodes to solve, median (range)"] == "260 (200-350)"
+    assert (
+        shared["env steps to solve, median"] == "2,600"
+        and shared["gradient steps to solve, median"] == "10,400"
+    )
+    assert shared["wall-clock to solve, median"] == f"{130 / 60:.1f} min"
+    assert shared["best 100-episode mean, median"] == "0.50" and shared["collapsed after solving"] == "-"
+    assert joint["solved"] == "2/5"  # the median seed did not solve: no median
+    assert joint["episodes to solve, median (range)"] == "unsolved (350-unsolved)"
+    assert joint["wall-clock to solve, median"] == "unsolved"
+    with pytest.raises(ValueError, match="not a Markdown table"):
+        cs.parse_markdown_table("| a | b |\n| x | y |\n")
+
+
+def test_plots_of_solved_and_unsolved_runs(tmp_path):
+    rows = synthetic_rows(tmp_path)
+    cs.plot_learning_curves(rows, tmp_path / "curves.png")
+    cs.plot_episodes_to_solve(rows, tmp_path / "solve.png")
+    for name in ("curves.png", "solve.png"):
+        with Image.open(tmp_path / name) as image:
+            assert image.format == "PNG"
+            image.verify()
+
+
+def test_command_line_refuses_bad_selections(tmp_path, capsys, smoke):
+    for argv, match in [
+        (["--run", "joint-td3"], "--run NAME and --seed S go together"),
+        (["--only", "joint-td4"], r"unknown setup\(s\) \['joint-td4'\].*'joint-ddpg'"),
+    ]:
+        with pytest.raises(SystemExit, match=match):
+            cs.main([*argv, "--out", str(tmp_path)])
+    assert not list(tmp_path.iterdir())  # nothing trained
+    with pytest.raises(SystemExit, match="holds the results of a smoke benchmark, not of a full one"):
+        cs.main(["--run", "joint-td3", "--seed", "1", "--out", str(smoke[0])])
+    assert not (smoke[0] / "joint-td3" / "seed1").exists()
+    cs.main(["--list"])
+    listed = capsys.readouterr().out
+    assert "--view independent --algo ddpg --config zoo_configs/ddpg.yml:seed-report" in listed
+    assert (
+        "--view shared --algo td3 --obs full" in listed and listed.count("python -m sb3_tennis.train") == 13
+    )
