@@ -375,8 +375,11 @@ def _learn_independent(
         for i in (0, 1):
             envs[i].env_method("set_opponent", FrozenPolicy.from_model(models[1 - i]))
             before = models[i].num_timesteps
+            remaining = total - sum(m.num_timesteps for m in models)
+            if remaining <= 0:
+                break
             models[i].learn(
-                phase_steps,
+                min(phase_steps, remaining),
                 callback=CallbackList([score_cb, checkpoint, *extra_callbacks]),
                 reset_num_timesteps=False,
                 tb_log_name=f"run_player_{i}",
