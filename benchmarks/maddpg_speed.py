@@ -29,6 +29,7 @@ def contenders(net: list[int], batch: int) -> dict[str, object]:
     models = {
         "SB3 TD3 (twin critics, policy_delay 2)": TD3("MlpPolicy", env, **kw),
         "MADDPG (1 critic per agent, policy_delay 1)": MADDPG("MlpPolicy", env, **kw),
+        "MADDPG with TD3's actor schedule (policy_delay 2)": MADDPG("MlpPolicy", env, policy_delay=2, **kw),
         "MATD3 (2 critics per agent, smoothing, policy_delay 2)": MADDPG(
             "MlpPolicy", env, twin_critics=True, target_policy_noise=0.2, policy_delay=2, **kw
         ),

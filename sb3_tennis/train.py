@@ -242,9 +242,11 @@ def train(
     resume: str | Path | None = None,
     progress_bar: bool = True,
     verbose: int = 1,
+    callbacks: list[Any] | None = None,
 ) -> dict[str, Any]:
     """Train ``setup`` into the run folder ``out``, or continue the run ``resume`` (its own setup,
-    with ``setup.total_timesteps`` as the new budget if given).
+    with ``setup.total_timesteps`` as the new budget if given). ``callbacks``: more SB3 callbacks,
+    after the entry's own (not part of run.yml; tune.py reports its trials with one).
 
     Every bad name or key is refused before any training starts. Returns a summary: solved_at
     (episode), episodes, env_steps, timesteps, wall_clock, best_mean, run folder.
@@ -273,7 +275,7 @@ def train(
 
     sides = ["player_0", "player_1"] if setup.view == "independent" else [None]
     envs = [make_env(setup.view, setup.obs, hp, setup.seed + 1000 * i, side) for i, side in enumerate(sides)]
-    extra_callbacks = build_callbacks(hp)
+    extra_callbacks = build_callbacks(hp) + list(callbacks or [])
     if setup.view == "selfplay" and not any(isinstance(c, SelfPlayCallback) for c in extra_callbacks):
         extra_callbacks.append(SelfPlayCallback(every=10_000))
 
@@ -330,6 +332,7 @@ def train(
                 reset_num_timesteps=resume is None,
             )
     finally:
+        score_cb._on_training_end()  # closes scores.csv also when learn() raised (SB3 then skips it)
         run.save_checkpoint(models, score_cb)
         for name, model in zip(run.names(), models):
             model.save(run.model_file(run.dir, name))

@@ -198,7 +198,7 @@ class MADDPG(TD3):
                 # The critics are only differentiated through: freezing their weights here skips
                 # the weight-gradient half of their backward pass.
                 self.critic.requires_grad_(False)
-                q_own = self.critic.all_q(data.observations, mixed)[0]  # first twin, (batch, agents)
+                q_own = self.critic.first_q_per_head(data.observations, mixed)  # (batch, agents)
                 actor_loss = -q_own.mean(dim=0).sum()
                 actor_losses.append(actor_loss.item() / self.n_agents)
                 self.actor.optimizer.zero_grad()

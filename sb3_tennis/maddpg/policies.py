@@ -80,11 +80,15 @@ class BatchedMLP(nn.Module):
         self.activation = activation_fn()
         self.squash = squash
 
-    def forward(self, x: th.Tensor) -> th.Tensor:
+    def forward(self, x: th.Tensor, members: int | None = None) -> th.Tensor:
+        """``members``: evaluate only the first ``members`` networks."""
+        k = members or self.members
         if x.dim() == 2:
-            x = x.unsqueeze(0).expand(self.members, -1, -1)
+            x = x.unsqueeze(0).expand(k, -1, -1)
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            if k < self.members:  # a slice costs a copy in the backward pass: only when needed
+                w, b = w[:k], b[:k]
             x = th.baddbmm(b, x, w)
             if i < last:
                 x = self.activation(x)
@@ -170,15 +174,15 @@ class CentralizedCritics(BaseModel):
         self.q = BatchedMLP(n_critics * n_heads, in_dim, net_arch, 1, activation_fn)
 
     def all_q(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
-        """``(n_critics, batch, n_heads)``. ``actions`` may be ``(n_heads, batch, act)``: one
-        action batch per head (MADDPG's actor update)."""
-        if actions.dim() == 3:
-            x = th.cat([obs.float().unsqueeze(0).expand(actions.shape[0], -1, -1), actions], dim=2)
-            x = x.repeat(self.n_critics, 1, 1)
-        else:
-            x = th.cat([obs.float(), actions], dim=1)
-        q = self.q(x)  # (critics * heads, batch, 1)
+        """``(n_critics, batch, n_heads)``: every twin of every head."""
+        q = self.q(th.cat([obs.float(), actions], dim=1))  # (critics * heads, batch, 1)
         return q.reshape(self.n_critics, self.n_heads, -1).transpose(1, 2)
+
+    def first_q_per_head(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """``(batch, n_heads)`` from the first twin only, head i evaluated on its own action
+        batch ``actions[i]`` (``actions``: ``(n_heads, batch, act)``; MADDPG's actor update)."""
+        x = th.cat([obs.float().unsqueeze(0).expand(actions.shape[0], -1, -1), actions], dim=2)
+        return self.q(x, members=self.n_heads).squeeze(-1).transpose(0, 1)
 
     def forward(self, obs: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, ...]:
         return tuple(self.all_q(obs, actions))
