@@ -38,8 +38,10 @@ format: $(STAMP)
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
 
-bench: $(STAMP)  ## environment throughput
+bench: $(STAMP)  ## environment throughput, shared VecEnv vs SuperSuit, MADDPG vs TD3 step cost
 	$(BIN)/python benchmarks/throughput.py
+	$(BIN)/python benchmarks/views.py
+	$(BIN)/python benchmarks/maddpg_speed.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info
