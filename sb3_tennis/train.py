@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_tennis.config import Hyperparams, read_entry, resolve
 from sb3_tennis.score import ScoreTracker
@@ -204,26 +205,21 @@ def atomic_write(path: Path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
-class CheckpointEvery:
+class CheckpointEvery(BaseCallback):
     """A callback that checkpoints the run every ``every`` timesteps of its model."""
 
-    def __new__(cls, run: Run, models: list[Any], score_cb: Any, every: int):
-        from stable_baselines3.common.callbacks import BaseCallback
+    def __init__(self, run: Run, models: list[Any], score_cb: Any, every: int) -> None:
+        super().__init__()
+        self.run, self.models, self.score_cb, self.every = run, models, score_cb, every
+        self._last: int | None = None
 
-        class _Checkpoint(BaseCallback):
-            def __init__(self) -> None:
-                super().__init__()
-                self._last = None
-
-            def _on_step(self) -> bool:
-                if self._last is None:
-                    self._last = self.num_timesteps
-                if self.num_timesteps - self._last >= every:
-                    self._last = self.num_timesteps
-                    run.save_checkpoint(models, score_cb)
-                return True
-
-        return _Checkpoint()
+    def _on_step(self) -> bool:
+        if self._last is None:
+            self._last = self.num_timesteps
+        if self.num_timesteps - self._last >= self.every:
+            self._last = self.num_timesteps
+            self.run.save_checkpoint(self.models, self.score_cb)
+        return True
 
 
 def build_callbacks(hp: Hyperparams) -> list[Any]:
