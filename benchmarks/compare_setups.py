@@ -129,7 +129,7 @@ CSV_COLUMNS = (
     "env_steps_to_solve", "gradient_steps_to_solve", "timesteps_to_solve", "wall_clock_to_solve_s",
     "best_mean_100", "collapsed", "collapsed_at", "min_mean_after_solve", "episodes_after_solve",
     "final_mean_100", "episodes", "env_steps", "gradient_steps", "timesteps", "wall_clock_s", "cap",
-    "run_dir",
+    "cap_episodes", "cap_seconds", "run_dir",
 )  # fmt: skip
 TABLE_COLUMNS = (
     "setup", "view", "algo", "obs", "solved", "episodes to solve, median (range)",
@@ -225,6 +225,36 @@ class StopAtEpisode(BaseCallback):
         return True
 
 
+class RunCap(BaseCallback):
+    """Stop an unsolved run after ``episodes`` episodes or ``seconds`` of training (summed over
+    resumes: the score callback's wall-clock), whichever comes first; None: no such cap."""
+
+    def __init__(self, episodes: int | None = None, seconds: float | None = None, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.episodes, self.seconds = episodes, seconds
+        self.score_callback: Any = None
+
+    def _on_training_start(self) -> None:
+        self.score_callback = find_score_callback(self.locals.get("callback"))
+        if self.score_callback is None:
+            raise RuntimeError("RunCap needs a TennisScoreCallback in the same learn() call")
+
+    def _on_step(self) -> bool:
+        score = self.score_callback
+        out_of_episodes = self.episodes is not None and score.tracker.episodes >= self.episodes
+        out_of_time = self.seconds is not None and score.wall_clock() >= self.seconds
+        return not (out_of_episodes or out_of_time)
+
+
+def is_capped(row: dict[str, Any], cap: int, cap_episodes: int | None, cap_seconds: float | None) -> bool:
+    """Whether an unsolved run has reached one of its caps (timesteps, episodes, seconds)."""
+    return (
+        row["timesteps"] >= cap
+        or (cap_episodes is not None and row["episodes"] >= cap_episodes)
+        or (cap_seconds is not None and row["wall_clock_s"] >= cap_seconds)
+    )
+
+
 def find_score_callback(callback: Any) -> Any:
     from sb3_tennis.callbacks import TennisScoreCallback
 
@@ -312,15 +342,10 @@ def read_run(folder: Path) -> dict[str, Any] | None:
     )
     gradient_steps, timesteps = checkpoint_counters(folder, setup["view"])
     cap = bench.get("cap")
+    cap_episodes, cap_seconds = bench.get("cap_episodes"), bench.get("cap_seconds")
     solve = json.loads((folder / "solve.json").read_text()) if (folder / "solve.json").is_file() else None
     if row["solved"] and solve is None and setup.get("stop_on_solved", True):
         solve = {"gradient_steps": gradient_steps, "timesteps": timesteps}  # it stopped on the solve
-    if row["solved"]:
-        status = "solved"
-    elif cap is not None and timesteps >= cap:
-        status = "capped"
-    else:
-        status = "unfinished"
     row.update(
         setup=bench.get("setup", folder.parent.name),
         seed=setup["seed"],
@@ -328,7 +353,6 @@ def read_run(folder: Path) -> dict[str, Any] | None:
         algo=setup["algo"],
         obs=setup["obs"],
         config=BY_NAME[folder.parent.name].config if folder.parent.name in BY_NAME else setup["config"],
-        status=status,
         gradient_steps_to_solve=solve["gradient_steps"] if row["solved"] and solve else None,
         timesteps_to_solve=solve["timesteps"] if row["solved"] and solve else None,
         env_steps=int(state["env_steps"]),
@@ -337,7 +361,15 @@ def read_run(folder: Path) -> dict[str, Any] | None:
         wall_clock_s=round(float(state["wall_clock"]), 1),
         cap=cap,
         run_dir=str(folder),
+        cap_episodes=cap_episodes,
+        cap_seconds=cap_seconds,
     )
+    if row["solved"]:
+        row["status"] = "solved"
+    elif cap is not None and is_capped(row, cap, cap_episodes, cap_seconds):
+        row["status"] = "capped"
+    else:
+        row["status"] = "unfinished"
     return row
 
 
@@ -404,6 +436,8 @@ def launch(
     progress_bar: bool = False,
     verbose: int = 1,
     log=print,
+    cap_episodes: int | None = None,
+    cap_seconds: float | None = None,
 ) -> str:
     """Train, continue or skip the run (``bench_setup``, ``seed``) in ``out``. Returns what it did:
     ``started``, ``resumed``, ``after-solve``, ``skipped`` (finished) or ``locked`` (another process
@@ -434,13 +468,16 @@ def launch(
                 _warn_if_stale(folder, bench_setup, seed, entry)
                 row = read_run(folder)
                 assert row is not None
-                action, kwargs = _next_step(folder, row, cap, after_solve)
+                action, kwargs = _next_step(folder, row, (cap, cap_episodes, cap_seconds), after_solve)
                 if action == "skipped" or action in actions:  # done, or no progress since the last try
                     if not actions:
                         log(f"{tag} finished ({row['status']}): skipped")
                     break
                 setup = Setup(total_timesteps=kwargs.pop("total_timesteps", cap))
-            _write(folder / "bench.json", json.dumps({"setup": bench_setup.name, "cap": cap, "smoke": smoke}))
+            caps = {"cap": cap, "cap_episodes": cap_episodes, "cap_seconds": cap_seconds}
+            _write(folder / "bench.json", json.dumps({"setup": bench_setup.name, **caps, "smoke": smoke}))
+            if action != "after-solve":
+                kwargs["callbacks"] = [RunCap(cap_episodes, cap_seconds)]
             log(f"{tag} {action}" + (f": {after_solve} more episodes" if action == "after-solve" else ""))
             summary = train(setup, progress_bar=progress_bar, verbose=verbose, **kwargs)
             actions.append(action)
@@ -458,11 +495,14 @@ def _record_solve(folder: Path, view: str) -> None:
     _write(folder / "solve.json", json.dumps({"gradient_steps": gradient_steps, "timesteps": timesteps}))
 
 
-def _next_step(folder: Path, row: dict[str, Any], cap: int, after_solve: int) -> tuple[str, dict[str, Any]]:
-    """What a checkpointed run needs next: ``skipped`` (nothing), ``resumed`` (towards the cap) or
-    ``after-solve`` (run.yml switched to train on past the solve, up to an episode)."""
+def _next_step(
+    folder: Path, row: dict[str, Any], caps: tuple[int, int | None, float | None], after_solve: int
+) -> tuple[str, dict[str, Any]]:
+    """What a checkpointed run needs next: ``skipped`` (nothing), ``resumed`` (towards the caps:
+    timesteps, episodes, seconds) or ``after-solve`` (run.yml switched to train on past the
+    solve, up to an episode)."""
     if not row["solved"]:
-        return ("skipped", {}) if row["timesteps"] >= cap else ("resumed", {"resume": folder})
+        return ("skipped", {}) if is_capped(row, *caps) else ("resumed", {"resume": folder})
     if not (folder / "solve.json").exists():
         _record_solve(folder, row["view"])
     target = row["episodes_to_solve"] + after_solve
@@ -704,6 +744,8 @@ def run_benchmark(
     progress_bar: bool = False,
     verbose: int = 1,
     log=print,
+    cap_episodes: int | None = None,
+    cap_seconds: float | None = None,
 ) -> dict[tuple[str, int], str]:
     """Launch (or skip) every (setup, seed), rewriting runs.csv after each; then the full report."""
     out = Path(out)
@@ -719,8 +761,9 @@ def run_benchmark(
     for bench_setup in setups:
         for seed in seeds:
             done[bench_setup.name, seed] = launch(
-                bench_setup, seed, out, cap, after_solve, smoke, progress_bar, verbose, log
-            )
+                bench_setup, seed, out, cap, after_solve, smoke, progress_bar, verbose, log,
+                cap_episodes, cap_seconds,
+            )  # fmt: skip
             write_csv(collect(out), Path(out) / "runs.csv")
     report(out, log)
     return done
@@ -738,6 +781,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--run", metavar="NAME", help="exactly one run: this setup, with --seed")
     parser.add_argument("--seed", type=int, help="the seed of --run")
     parser.add_argument("--cap-timesteps", type=float, default=DEFAULT_CAP, help="SB3 timesteps per run")
+    parser.add_argument(
+        "--cap-episodes",
+        type=int,
+        default=SEED_REPORT_EPISODES,
+        help=f"episodes per unsolved run (default {SEED_REPORT_EPISODES}, the seed report's; 0: none)",
+    )
+    parser.add_argument(
+        "--cap-minutes", type=float, default=None, help="training minutes per run (default: none)"
+    )
     parser.add_argument(
         "--after-solve",
         type=int,
@@ -767,8 +819,10 @@ def main(argv: list[str] | None = None) -> None:
             run_benchmark(setups, seeds[:1] if not args.run else seeds, out, SMOKE_CAP, 0, True, verbose=0)
         else:
             run_benchmark(
-                setups, seeds, out, int(args.cap_timesteps), args.after_solve, False, args.progress_bar
-            )
+                setups, seeds, out, int(args.cap_timesteps), args.after_solve, False, args.progress_bar,
+                cap_episodes=args.cap_episodes or None,
+                cap_seconds=None if args.cap_minutes is None else 60 * args.cap_minutes,
+            )  # fmt: skip
     except ValueError as e:
         sys.exit(f"error: {e}")
 

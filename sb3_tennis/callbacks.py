@@ -51,6 +51,7 @@ class TennisScoreCallback(BaseCallback):
         self.time_offset = time_offset
         self.env_steps = env_steps
         self._start = time.perf_counter()
+        self._running = False  # inside a learn() call: wall-clock runs
         self._csv = None
 
     @property
@@ -58,10 +59,12 @@ class TennisScoreCallback(BaseCallback):
         return self.tracker.solved_at
 
     def wall_clock(self) -> float:
-        return self.time_offset + time.perf_counter() - self._start
+        """Seconds spent inside ``learn()``, summed over its calls (and over resumes)."""
+        return self.time_offset + (time.perf_counter() - self._start if self._running else 0.0)
 
     def _on_training_start(self) -> None:
         self._start = time.perf_counter()
+        self._running = True
         if self.csv_path is not None:
             new = not self.csv_path.exists() or self.csv_path.stat().st_size == 0
             self._csv = self.csv_path.open("a", newline="")
@@ -97,6 +100,9 @@ class TennisScoreCallback(BaseCallback):
             self._csv.flush()
 
     def _on_training_end(self) -> None:
+        if self._running:  # several learn() calls (the independent view's phases) add up
+            self.time_offset += time.perf_counter() - self._start
+            self._running = False
         if self._csv is not None:
             self._csv.close()
             self._csv = None

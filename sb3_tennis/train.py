@@ -384,8 +384,10 @@ def _learn_independent(
                 tb_log_name=f"run_player_{i}",
             )
             bar.update(models[i].num_timesteps - before)
-            if score_cb.stop_on_solved and score_cb.tracker.solved:
-                break
+            stopped = models[i].num_timesteps - before < min(phase_steps, remaining)  # by a callback
+            if stopped or (score_cb.stop_on_solved and score_cb.tracker.solved):
+                bar.close()
+                return
     bar.close()
 
 

@@ -126,7 +126,9 @@ def test_an_unfinished_run_continues_from_its_checkpoint(tmp_path, spy):
     lines = (folder / "scores.csv").read_text().splitlines()
 
     assert cs.launch(setup, 0, tmp_path, cap=400, **quiet) == "resumed"  # a higher cap: it goes on
+    caps = spy[-1].pop("callbacks")
     assert spy[-1] == {"resume": folder, "progress_bar": False, "verbose": 0}
+    assert [type(c) for c in caps] == [cs.RunCap] and caps[0].episodes is None and caps[0].seconds is None
     second = cs.read_run(folder)
     assert second["status"] == "capped" and second["timesteps"] == 400 and second["cap"] == 400
     assert second["episodes"] > first["episodes"] and second["gradient_steps"] > first["gradient_steps"]
@@ -142,6 +144,38 @@ def test_an_unfinished_run_continues_from_its_checkpoint(tmp_path, spy):
     assert len(spy) == calls
     with pytest.raises(ValueError, match="holds a smoke run"):
         cs.launch(setup, 0, tmp_path, cap=400, smoke=False, verbose=0, log=lambda *a: None)
+
+
+@pytest.mark.parametrize("name", ["joint-td3", "independent-td3"])
+def test_an_episode_cap_stops_an_unsolved_run_and_a_higher_one_continues_it(tmp_path, name):
+    setup = cs.BY_NAME[name]
+    folder = cs.run_dir(tmp_path, setup.name, 0)
+    quiet = dict(smoke=True, after_solve=0, verbose=0, log=lambda *a: None)
+    assert cs.launch(setup, 0, tmp_path, cap=100_000, cap_episodes=6, **quiet) == "started"
+    first = cs.read_run(folder)
+    # far below the timestep cap: the episode cap stopped it (8 or 4 courts finish episodes together)
+    assert first["status"] == "capped" and 6 <= first["episodes"] < 6 + 8 and first["timesteps"] < 2_000
+    assert first["cap_episodes"] == 6 and json.loads((folder / "bench.json").read_text())["cap_episodes"] == 6
+    assert cs.launch(setup, 0, tmp_path, cap=100_000, cap_episodes=6, **quiet) == "skipped"
+    assert cs.launch(setup, 0, tmp_path, cap=100_000, cap_episodes=20, **quiet) == "resumed"
+    second = cs.read_run(folder)
+    assert second["status"] == "capped" and 20 <= second["episodes"] < 20 + 8
+    assert second["timesteps"] > first["timesteps"]
+
+
+def test_a_time_cap_stops_a_run_after_its_first_step(tmp_path):
+    setup = cs.BY_NAME["joint-td3"]  # 8 envs: one VecEnv step is 8 timesteps
+    quiet = dict(smoke=True, after_solve=0, verbose=0, log=lambda *a: None)
+    assert cs.launch(setup, 0, tmp_path, cap=100_000, cap_seconds=0.0, **quiet) == "started"
+    row = cs.read_run(cs.run_dir(tmp_path, setup.name, 0))
+    assert row["status"] == "capped" and row["timesteps"] == 8 and row["cap_seconds"] == 0.0
+
+
+def test_the_wall_clock_adds_up_over_the_independent_views_phases(smoke):
+    out, _ = smoke
+    lines = (out / "independent-td3" / "seed0" / "scores.csv").read_text().splitlines()[1:]
+    wall_clock = [float(line.split(",")[4]) for line in lines]
+    assert len(wall_clock) > 10 and wall_clock == sorted(wall_clock)  # 4 phases, one clock
 
 
 def fake_solved_checkpoint(folder, episodes=100, score=0.6):

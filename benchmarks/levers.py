@@ -1,0 +1,140 @@
+"""Measure the levers of the fastest setup: variants of one zoo entry, each trained until solved or a cap.
+
+    python benchmarks/levers.py --list
+    python benchmarks/levers.py utd4-1court --seed 0          # one variant, one seed
+    python benchmarks/levers.py --report                      # the table of every run so far
+
+A variant is the base entry (``zoo_configs/ddpg.yml``, the shared view's) with some keys replaced
+(``VARIANTS``). Each run goes to ``<out>/<variant>/seed<S>/`` (a ``python -m sb3_tennis.train``
+run folder) and stops when solved, after ``--cap-episodes`` episodes or after ``--cap-seconds`` of
+training; one line per run is appended to ``<out>/levers.csv``. Runs on one core each
+(``train`` sets one torch thread), so two can share this 2-core machine; their wall-clocks are
+then comparable with each other, not with a run on an idle machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+from stable_baselines3.common.callbacks import BaseCallback
+
+from sb3_tennis.config import read_entry
+from sb3_tennis.train import ENV_IDS, Setup, train, zoo_config_path
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_OUT = ROOT / "benchmarks" / "results-levers"
+COLUMNS = ("variant", "seed", "solved_at", "episodes", "env_steps", "timesteps", "wall_clock", "best_mean")
+
+VARIANTS: dict[str, dict[str, Any]] = {
+    "base": {},  # the entry as it is: 8 courts, 4 gradient steps per step (0.5 per court step)
+    "utd1-8courts": {"gradient_steps": 8},
+    "utd2-2courts": {"env_kwargs": {"n_courts": 2}},
+    "utd4-1court": {"env_kwargs": {"n_courts": 1}},
+    "utd8-1court": {"env_kwargs": {"n_courts": 1}, "gradient_steps": 8},
+    "nstep3": {"n_steps": 3},
+    "utd4-1court-nstep3": {"env_kwargs": {"n_courts": 1}, "n_steps": 3},
+    "utd2-2courts-nstep3": {"env_kwargs": {"n_courts": 2}, "n_steps": 3},
+    "utd4-1court-b128": {"env_kwargs": {"n_courts": 1}, "batch_size": 128},
+    "utd4-1court-tau005": {"env_kwargs": {"n_courts": 1}, "tau": 0.005},
+    "utd4-1court-sigma-decay": {
+        "env_kwargs": {"n_courts": 1},
+        "callback": [
+            {
+                "sb3_tennis.callbacks.ActionNoiseCallback": {
+                    "noise_type": "ornstein-uhlenbeck",
+                    "sigma": 0.3,
+                    "theta": 0.15,
+                    "dt": 1.0,
+                    "final_sigma": 0.05,
+                    "decay_steps": 50000,
+                }
+            }
+        ],
+    },  # fmt: skip
+}
+
+
+class Cap(BaseCallback):
+    """Stop ``learn()`` after ``episodes`` episodes or ``seconds`` of training."""
+
+    def __init__(self, episodes: int, seconds: float) -> None:
+        super().__init__()
+        self.episodes, self.seconds = episodes, seconds
+        self.score = None
+        self.start = time.perf_counter()
+
+    def _on_training_start(self) -> None:
+        from benchmarks.compare_setups import find_score_callback
+
+        self.score = find_score_callback(self.locals.get("callback"))
+
+    def _on_step(self) -> bool:
+        return self.score.tracker.episodes < self.episodes and time.perf_counter() - self.start < self.seconds
+
+
+def base_entry() -> dict[str, Any]:
+    return read_entry(str(zoo_config_path("ddpg")), ENV_IDS["shared"])[1]
+
+
+def run_variant(name: str, seed: int, out: Path, cap_episodes: int, cap_seconds: float) -> dict[str, Any]:
+    if name not in VARIANTS:
+        raise ValueError(f"unknown variant {name!r}; expected one of {list(VARIANTS)}")
+    folder = out / name / f"seed{seed}"
+    folder.mkdir(parents=True, exist_ok=True)
+    config = folder / "variant.yml"
+    config.write_text(yaml.safe_dump({name: {**base_entry(), **VARIANTS[name]}}, sort_keys=False))
+    summary = train(
+        Setup("shared", "ddpg", seed=seed, config=f"{config}:{name}", total_timesteps=10**8),
+        out=folder,
+        progress_bar=False,
+        verbose=0,
+        callbacks=[Cap(cap_episodes, cap_seconds)],
+    )
+    row = {"variant": name, "seed": seed, **{k: summary.get(k) for k in COLUMNS[2:]}}
+    path = out / "levers.csv"
+    new = not path.exists()
+    with open(path, "a", newline="") as f:
+        writer = csv.DictWriter(f, COLUMNS)
+        if new:
+            writer.writeheader()
+        writer.writerow(row)
+    return row
+
+
+def main(argv: list[str] | None = None) -> None:
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("variants", nargs="*")
+    parser.add_argument("--seed", type=int, nargs="+", default=[0])
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    parser.add_argument("--cap-episodes", type=int, default=2450)
+    parser.add_argument("--cap-seconds", type=float, default=900)
+    parser.add_argument("--list", action="store_true")
+    parser.add_argument("--report", action="store_true")
+    args = parser.parse_args(argv)
+    if args.list:
+        for name, overrides in VARIANTS.items():
+            print(f"{name:26} {overrides}")
+        return
+    if args.report:
+        print(Path(args.out, "levers.csv").read_text())
+        return
+    try:
+        for name in args.variants:
+            for seed in args.seed:
+                print(run_variant(name, seed, args.out, args.cap_episodes, args.cap_seconds), flush=True)
+    except ValueError as e:
+        sys.exit(f"error: {e}")
+
+
+if __name__ == "__main__":
+    main()
