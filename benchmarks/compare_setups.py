@@ -2,6 +2,7 @@
 solved or a cap, and report episodes, environment steps, gradient steps and wall-clock to solve.
 
     python benchmarks/compare_setups.py                         # the whole matrix, seeds 0-4 (resumes)
+    python benchmarks/compare_setups.py --cap-minutes 10        # and at most 10 training minutes a run
     python benchmarks/compare_setups.py --only joint-td3 maddpg --seeds 0 1
     python benchmarks/compare_setups.py --run joint-td3 --seed 3   # exactly one run
     python benchmarks/compare_setups.py --report                # no training: CSV, plots, table
@@ -33,15 +34,19 @@ is worth; on the independent or self-play view the comparison would also mix in 
 
 Each run is ``sb3_tennis.train.train`` on its own folder ``<out>/<name>/seed<S>/`` (the same folder
 ``python -m sb3_tennis.train --out`` writes: models, scores.csv, run.yml, checkpoint/ ...) plus
-``bench.json`` (the cap it was launched with). The benchmark resumes where it stopped: a finished run
-(solved, or out of its cap) is skipped, an unfinished one continues from its checkpoint (replay
-buffer and counters included) with ``train(..., resume=folder)``, and raising ``--cap-timesteps``
-continues the unsolved ones. A lock file keeps two processes off the same run, so several copies
-can share one ``--out``; on several machines, launch ``--run NAME --seed S`` there and copy the run
-folders into one ``--out`` for ``--report``. The hyperparameters are the zoo entries as they are
-when a run starts (run.yml keeps them; a resumed run goes on with its own, with a warning when the
-entry has changed since). The independent view trains in phases of 2,000 timesteps per learner and
-checks the cap between phases, so its runs end up to 4,000 timesteps past it.
+``bench.json`` (the caps it was launched with). An unsolved run stops at the first of three caps:
+``--cap-timesteps`` (SB3 timesteps, default 2,000,000), ``--cap-episodes`` (default 2,450, the seed
+report's episodes to solve: a run that has not solved by then has missed that bar anyway) and
+``--cap-minutes`` of training (default none), checked by the ``RunCap`` callback after every step.
+The benchmark resumes where it stopped: a finished run (solved, or at one of its caps) is skipped,
+an unfinished one continues from its checkpoint (replay buffer and counters included) with
+``train(..., resume=folder)``, and raising a cap continues the unsolved ones. A lock file keeps two
+processes off the same run, so several copies can share one ``--out``; on several machines, launch
+``--run NAME --seed S`` there and copy the run folders into one ``--out`` for ``--report``. The
+hyperparameters are the zoo entries as they are when a run starts (run.yml keeps them; a resumed run
+goes on with its own, with a warning when the entry has changed since). The independent view trains
+in phases of 2,000 timesteps per learner and checks the cap between phases, so its runs end up to
+4,000 timesteps past it.
 
 Recorded per run (``<out>/runs.csv``, rewritten from the run folders after every run):
 
