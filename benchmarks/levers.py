@@ -5,11 +5,12 @@
     python benchmarks/levers.py --report                      # the table of every run so far
 
 A variant is the base entry (``zoo_configs/ddpg.yml``, the shared view's) with some keys replaced
-(``VARIANTS``). Each run goes to ``<out>/<variant>/seed<S>/`` (a ``python -m sb3_tennis.train``
-run folder) and stops when solved, after ``--cap-episodes`` episodes or after ``--cap-seconds`` of
-training; one line per run is appended to ``<out>/levers.csv``. Runs on one core each
-(``train`` sets one torch thread), so two can share this 2-core machine; their wall-clocks are
-then comparable with each other, not with a run on an idle machine.
+(``VARIANTS``; ``obs`` picks the observation: ``local`` or ``full``). Each run goes to
+``<out>/<variant>/seed<S>/`` (a ``python -m sb3_tennis.train`` run folder) and stops when solved,
+after ``--cap-episodes`` episodes or after ``--cap-seconds`` of training; one line per run is
+appended to ``<out>/levers.csv``. Runs on one core each (``train`` sets one torch thread), so two
+can share this 2-core machine; their wall-clocks are then comparable with each other, not with a run
+on an idle machine.
 """
 
 from __future__ import annotations
@@ -42,6 +43,11 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "utd2-2courts-nstep3": {"env_kwargs": {"n_courts": 2}, "n_steps": 3},
     "utd4-1court-b128": {"env_kwargs": {"n_courts": 1}, "batch_size": 128},
     "utd4-1court-tau005": {"env_kwargs": {"n_courts": 1}, "tau": 0.005},
+    "full": {"obs": "full"},  # setup 2's observation: the other racket's 24 floats too
+    "full-2courts": {"obs": "full", "env_kwargs": {"n_courts": 2}},
+    "full-4courts": {"obs": "full", "env_kwargs": {"n_courts": 4}},
+    "full-utd4-1court": {"obs": "full", "env_kwargs": {"n_courts": 1}},
+    "full-utd1-8courts": {"obs": "full", "gradient_steps": 8},
     "utd4-1court-sigma-decay": {
         "env_kwargs": {"n_courts": 1},
         "callback": [
@@ -88,9 +94,11 @@ def run_variant(name: str, seed: int, out: Path, cap_episodes: int, cap_seconds:
     folder = out / name / f"seed{seed}"
     folder.mkdir(parents=True, exist_ok=True)
     config = folder / "variant.yml"
-    config.write_text(yaml.safe_dump({name: {**base_entry(), **VARIANTS[name]}}, sort_keys=False))
+    overrides = dict(VARIANTS[name])
+    obs = overrides.pop("obs", "local")
+    config.write_text(yaml.safe_dump({name: {**base_entry(), **overrides}}, sort_keys=False))
     summary = train(
-        Setup("shared", "ddpg", seed=seed, config=f"{config}:{name}", total_timesteps=10**8),
+        Setup("shared", "ddpg", obs, seed=seed, config=f"{config}:{name}", total_timesteps=10**8),
         out=folder,
         progress_bar=False,
         verbose=0,
