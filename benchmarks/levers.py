@@ -5,7 +5,8 @@
     python benchmarks/levers.py --report                      # the table of every run so far
 
 A variant is the base entry (``zoo_configs/ddpg.yml``, the shared view's) with some keys replaced
-(``VARIANTS``; ``obs`` picks the observation: ``local`` or ``full``). Each run goes to
+(``VARIANTS``; ``view``, ``algo`` and ``obs`` pick the setup, default shared, ddpg and local, and
+the base entry is then that view's in ``zoo_configs/<algo>.yml``). Each run goes to
 ``<out>/<variant>/seed<S>/`` (a ``python -m sb3_tennis.train`` run folder) and stops when solved,
 after ``--cap-episodes`` episodes or after ``--cap-seconds`` of training; one line per run is
 appended to ``<out>/levers.csv``. Runs on one core each (``train`` sets one torch thread), so two
@@ -48,6 +49,10 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "full-4courts": {"obs": "full", "env_kwargs": {"n_courts": 4}},
     "full-utd4-1court": {"obs": "full", "env_kwargs": {"n_courts": 1}},
     "full-utd1-8courts": {"obs": "full", "gradient_steps": 8},
+    "maddpg": {"view": "joint", "algo": "maddpg"},  # zoo_configs/maddpg.yml: 8 envs, 4 gradient steps
+    "maddpg-4envs": {"view": "joint", "algo": "maddpg", "n_envs": 4},
+    "maddpg-2envs": {"view": "joint", "algo": "maddpg", "n_envs": 2},
+    "maddpg-b512": {"view": "joint", "algo": "maddpg", "batch_size": 512},
     "utd4-1court-sigma-decay": {
         "env_kwargs": {"n_courts": 1},
         "callback": [
@@ -84,8 +89,8 @@ class Cap(BaseCallback):
         return self.score.tracker.episodes < self.episodes and time.perf_counter() - self.start < self.seconds
 
 
-def base_entry() -> dict[str, Any]:
-    return read_entry(str(zoo_config_path("ddpg")), ENV_IDS["shared"])[1]
+def base_entry(view: str = "shared", algo: str = "ddpg") -> dict[str, Any]:
+    return read_entry(str(zoo_config_path(algo)), ENV_IDS[view])[1]
 
 
 def run_variant(name: str, seed: int, out: Path, cap_episodes: int, cap_seconds: float) -> dict[str, Any]:
@@ -95,10 +100,12 @@ def run_variant(name: str, seed: int, out: Path, cap_episodes: int, cap_seconds:
     folder.mkdir(parents=True, exist_ok=True)
     config = folder / "variant.yml"
     overrides = dict(VARIANTS[name])
-    obs = overrides.pop("obs", "local")
-    config.write_text(yaml.safe_dump({name: {**base_entry(), **overrides}}, sort_keys=False))
+    view, algo, obs = (
+        overrides.pop(k, d) for k, d in (("view", "shared"), ("algo", "ddpg"), ("obs", "local"))
+    )
+    config.write_text(yaml.safe_dump({name: {**base_entry(view, algo), **overrides}}, sort_keys=False))
     summary = train(
-        Setup("shared", "ddpg", obs, seed=seed, config=f"{config}:{name}", total_timesteps=10**8),
+        Setup(view, algo, obs, seed=seed, config=f"{config}:{name}", total_timesteps=10**8),
         out=folder,
         progress_bar=False,
         verbose=0,
