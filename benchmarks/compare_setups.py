@@ -204,7 +204,18 @@ BY_NAME = {s.name: s for s in SETUPS}
 
 
 # --- the after-solve phase ----------------------------------------------------------------------
-class StopAtEpisode(BaseCallback):
+class _ScoreWatcher(BaseCallback):
+    """A callback that reads the run's ``TennisScoreCallback``, found among ``learn()``'s callbacks."""
+
+    score_callback: Any = None
+
+    def _on_training_start(self) -> None:
+        self.score_callback = find_score_callback(self.locals.get("callback"))
+        if self.score_callback is None:
+            raise RuntimeError(f"{type(self).__name__} needs a TennisScoreCallback in the same learn() call")
+
+
+class StopAtEpisode(_ScoreWatcher):
     """Stop a solved run once it has played ``episode`` episodes.
 
     For a run trained with ``stop_on_solved=False``: at that episode it sets the run's
@@ -215,12 +226,6 @@ class StopAtEpisode(BaseCallback):
     def __init__(self, episode: int, verbose: int = 0) -> None:
         super().__init__(verbose)
         self.episode = int(episode)
-        self.score_callback: Any = None
-
-    def _on_training_start(self) -> None:
-        self.score_callback = find_score_callback(self.locals.get("callback"))
-        if self.score_callback is None:
-            raise RuntimeError("StopAtEpisode needs a TennisScoreCallback in the same learn() call")
 
     def _on_step(self) -> bool:
         score = self.score_callback
@@ -230,19 +235,13 @@ class StopAtEpisode(BaseCallback):
         return True
 
 
-class RunCap(BaseCallback):
+class RunCap(_ScoreWatcher):
     """Stop an unsolved run after ``episodes`` episodes or ``seconds`` of training (summed over
     resumes: the score callback's wall-clock), whichever comes first; None: no such cap."""
 
     def __init__(self, episodes: int | None = None, seconds: float | None = None, verbose: int = 0) -> None:
         super().__init__(verbose)
         self.episodes, self.seconds = episodes, seconds
-        self.score_callback: Any = None
-
-    def _on_training_start(self) -> None:
-        self.score_callback = find_score_callback(self.locals.get("callback"))
-        if self.score_callback is None:
-            raise RuntimeError("RunCap needs a TennisScoreCallback in the same learn() call")
 
     def _on_step(self) -> bool:
         score = self.score_callback

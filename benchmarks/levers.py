@@ -19,17 +19,19 @@ from __future__ import annotations
 import argparse
 import csv
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import yaml
-from stable_baselines3.common.callbacks import BaseCallback
-
-from sb3_tennis.config import read_entry
-from sb3_tennis.train import ENV_IDS, Setup, train, zoo_config_path
 
 ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # run as a script: benchmarks/ is then not importable by itself
+    sys.path.insert(0, str(ROOT))
+
+from benchmarks.compare_setups import RunCap  # noqa: E402
+from sb3_tennis.config import read_entry  # noqa: E402
+from sb3_tennis.train import ENV_IDS, Setup, train, zoo_config_path  # noqa: E402
+
 DEFAULT_OUT = ROOT / "benchmarks" / "results-levers"
 COLUMNS = ("variant", "seed", "solved_at", "episodes", "env_steps", "timesteps", "wall_clock", "best_mean")
 
@@ -71,24 +73,6 @@ VARIANTS: dict[str, dict[str, Any]] = {
 }
 
 
-class Cap(BaseCallback):
-    """Stop ``learn()`` after ``episodes`` episodes or ``seconds`` of training."""
-
-    def __init__(self, episodes: int, seconds: float) -> None:
-        super().__init__()
-        self.episodes, self.seconds = episodes, seconds
-        self.score = None
-        self.start = time.perf_counter()
-
-    def _on_training_start(self) -> None:
-        from benchmarks.compare_setups import find_score_callback
-
-        self.score = find_score_callback(self.locals.get("callback"))
-
-    def _on_step(self) -> bool:
-        return self.score.tracker.episodes < self.episodes and time.perf_counter() - self.start < self.seconds
-
-
 def base_entry(view: str = "shared", algo: str = "ddpg") -> dict[str, Any]:
     return read_entry(str(zoo_config_path(algo)), ENV_IDS[view])[1]
 
@@ -109,7 +93,7 @@ def run_variant(name: str, seed: int, out: Path, cap_episodes: int, cap_seconds:
         out=folder,
         progress_bar=False,
         verbose=0,
-        callbacks=[Cap(cap_episodes, cap_seconds)],
+        callbacks=[RunCap(cap_episodes, cap_seconds)],
     )
     row = {"variant": name, "seed": seed, **{k: summary.get(k) for k in COLUMNS[2:]}}
     path = out / "levers.csv"
@@ -123,8 +107,6 @@ def run_variant(name: str, seed: int, out: Path, cap_episodes: int, cap_seconds:
 
 
 def main(argv: list[str] | None = None) -> None:
-    if str(ROOT) not in sys.path:
-        sys.path.insert(0, str(ROOT))
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
