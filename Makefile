@@ -5,6 +5,9 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
 RUN ?= runs/default
+# The default setup: the measured best of benchmarks/compare_setups.py (README, "Comparing the setups"):
+# MADDPG with a shared actor on the joint view, zoo_configs/maddpg.yml.
+SETUP ?= --view joint --algo maddpg
 
 .PHONY: setup train demo test lint format bench clean
 
@@ -20,7 +23,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 train: $(STAMP)  ## the default setup until solved: model, scores.csv/png, TensorBoard, a GIF, in $(RUN)
-	$(BIN)/python -m sb3_tennis.train --out $(RUN)
+	$(BIN)/python -m sb3_tennis.train $(SETUP) --out $(RUN)
 	$(BIN)/python -m sb3_tennis.evaluate $(RUN) --video $(RUN)/match.gif --video-steps 300
 
 demo: $(STAMP)  ## a rendered match of two random rackets, written to match.gif
