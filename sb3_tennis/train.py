@@ -1,6 +1,6 @@
 """Train a Tennis setup with SB3 until solved (or out of budget).
 
-    python -m sb3_tennis.train                                   # the default setup
+    python -m sb3_tennis.train                                   # shared view, DDPG (make train: MADDPG)
     python -m sb3_tennis.train --view joint --algo td3 --seed 1
     python -m sb3_tennis.train --config zoo_configs/ddpg.yml:seed-report --view independent
     python -m sb3_tennis.train --resume runs/shared-ddpg-local-seed0
