@@ -530,8 +530,13 @@ def format_params(params: dict[str, Any]) -> str:
     return ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in params.items())
 
 
-def best_trial(study: optuna.Study) -> optuna.trial.FrozenTrial | None:
-    complete = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
+def best_trial(
+    study: optuna.Study, trials: list[optuna.trial.FrozenTrial] | None = None
+) -> optuna.trial.FrozenTrial | None:
+    """The complete trial of highest value, among ``trials`` (default: the study's now)."""
+    if trials is None:
+        trials = study.get_trials(deepcopy=False)
+    complete = [t for t in trials if t.state == optuna.trial.TrialState.COMPLETE]
     return max(complete, key=lambda t: t.value) if complete else None
 
 
@@ -720,17 +725,19 @@ def tune(argv: list[str] | None = None) -> dict[str, Any]:
             interrupted = True
             print("interrupted: the trial in progress is FAIL; the finished ones are in the study")
 
-    finished = study.get_trials(
-        deepcopy=False, states=(optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
-    )
-    best = best_trial(study)
+    # one snapshot for both: another worker may finish a trial in between two reads
+    snapshot = study.get_trials(deepcopy=False)
+    finished = [
+        t for t in snapshot if t.state in (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
+    ]
+    best = best_trial(study, snapshot)
     summary: dict[str, Any] = {
         "study": name,
         "storage": shown_storage(args.storage),
         "setup": asdict(setup),
         "worker": worker_name(),
         "ran": ran,
-        "trials": len(study.trials),
+        "trials": len(snapshot),
         "finished": sorted(t.number for t in finished),
         "best": None,
         "plots": [],
