@@ -28,9 +28,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run as a script: benchmarks/ is then not importable by itself
     sys.path.insert(0, str(ROOT))
 
-from benchmarks.compare_setups import RunCap  # noqa: E402
-from sb3_tennis.config import read_entry  # noqa: E402
-from sb3_tennis.train import ENV_IDS, Setup, train, zoo_config_path  # noqa: E402
+from benchmarks.compare_setups import SEED_REPORT_EPISODES, RunCap  # noqa: E402
+from sb3_tennis.train import Setup, train  # noqa: E402
 
 DEFAULT_OUT = ROOT / "benchmarks" / "results-levers"
 COLUMNS = ("variant", "seed", "solved_at", "episodes", "env_steps", "timesteps", "wall_clock", "best_mean")
@@ -74,7 +73,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
 
 
 def base_entry(view: str = "shared", algo: str = "ddpg") -> dict[str, Any]:
-    return read_entry(str(zoo_config_path(algo)), ENV_IDS[view])[1]
+    """The view's entry in zoo_configs/<algo>.yml, as ``python -m sb3_tennis.train`` reads it."""
+    return Setup(view, algo).entry()[1]
 
 
 def run_variant(name: str, seed: int, out: Path, cap_episodes: int, cap_seconds: float) -> dict[str, Any]:
@@ -113,7 +113,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("variants", nargs="*")
     parser.add_argument("--seed", type=int, nargs="+", default=[0])
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
-    parser.add_argument("--cap-episodes", type=int, default=2450)
+    parser.add_argument("--cap-episodes", type=int, default=SEED_REPORT_EPISODES)
     parser.add_argument("--cap-seconds", type=float, default=900)
     parser.add_argument("--list", action="store_true")
     parser.add_argument("--report", action="store_true")
