@@ -6,6 +6,7 @@ solved or a cap, and report episodes, environment steps, gradient steps and wall
     python benchmarks/compare_setups.py --only joint-td3 maddpg --seeds 0 1
     python benchmarks/compare_setups.py --run joint-td3 --seed 3   # exactly one run
     python benchmarks/compare_setups.py --report                # no training: CSV, plots, table
+    python benchmarks/compare_setups.py --publish               # and the table into the README
     python benchmarks/compare_setups.py --list                  # the matrix, with each row's command
     python benchmarks/compare_setups.py --smoke                 # CI: 1 seed, 400 timesteps, tiny nets
 
@@ -73,8 +74,11 @@ Outputs in ``--out``: ``runs.csv``, ``learning_curves.png`` (per setup, the medi
 seeds of the trailing 100-episode mean against episodes, a run that stopped held at its last value),
 ``episodes_to_solve.png`` (per setup, a box over the solved seeds and every seed as a point; a run
 not solved within its cap is drawn, marked x, on a "not solved" line above all the others) and
-``summary.md`` (the Markdown table, also printed). Medians in the table count an unsolved seed as
-never solving: a setup that solved on fewer than half its seeds has no median ("unsolved").
+``summary.md`` (the Markdown table, also printed). ``--publish`` also puts them where the README
+shows them, since the run folders stay on the machine that trained them (gitignored): the table,
+after a line of totals, between the README's ``PUBLISH_BEGIN`` and ``PUBLISH_END`` lines, the plots
+in ``docs/``, and runs.csv and summary.md in ``docs/benchmark/``. Medians in the table count an
+unsolved seed as never solving: a setup that solved on fewer than half its seeds has no median ("unsolved").
 
 The smoke mode (``--smoke``, into ``benchmarks/results-smoke/`` by default) runs every row of the
 matrix with its own view and algorithm for one seed and 400 timesteps, the entry overridden with tiny
@@ -128,6 +132,8 @@ SMOKE_OVERRIDES: dict[str, Any] = {
     "policy_kwargs": "dict(net_arch=[16])",
 }
 STOP_CALLBACK = "benchmarks.compare_setups.StopAtEpisode"
+PUBLISH_BEGIN = "<!-- the table of benchmarks/compare_setups.py --publish: begin -->"
+PUBLISH_END = "<!-- the table of benchmarks/compare_setups.py --publish: end -->"
 
 CSV_COLUMNS = (
     "setup", "seed", "view", "algo", "obs", "config", "status", "solved", "episodes_to_solve",
@@ -250,13 +256,26 @@ class RunCap(_ScoreWatcher):
         return not (out_of_episodes or out_of_time)
 
 
-def is_capped(row: dict[str, Any], cap: int, cap_episodes: int | None, cap_seconds: float | None) -> bool:
-    """Whether an unsolved run has reached one of its caps (timesteps, episodes, seconds)."""
-    return (
-        row["timesteps"] >= cap
-        or (cap_episodes is not None and row["episodes"] >= cap_episodes)
-        or (cap_seconds is not None and row["wall_clock_s"] >= cap_seconds)
-    )
+@dataclass(frozen=True)
+class Caps:
+    """Where an unsolved run stops: at the first of SB3 ``timesteps``, ``episodes`` and ``seconds`` of
+    training (summed over resumes); None: no such cap."""
+
+    timesteps: int = DEFAULT_CAP
+    episodes: int | None = None
+    seconds: float | None = None
+
+    def reached(self, row: dict[str, Any]) -> bool:
+        """Whether the run of ``row`` (``read_run``) has reached one of the caps."""
+        return (
+            row["timesteps"] >= self.timesteps
+            or (self.episodes is not None and row["episodes"] >= self.episodes)
+            or (self.seconds is not None and row["wall_clock_s"] >= self.seconds)
+        )
+
+    def record(self) -> dict[str, Any]:
+        """The caps as bench.json and runs.csv record them."""
+        return {"cap": self.timesteps, "cap_episodes": self.episodes, "cap_seconds": self.seconds}
 
 
 def find_score_callback(callback: Any) -> Any:
@@ -345,8 +364,7 @@ def read_run(folder: Path) -> dict[str, Any] | None:
         cols.get("score", [])[:n], cols.get("steps", [])[:n], cols.get("wall_clock", [])[:n]
     )
     gradient_steps, timesteps = checkpoint_counters(folder, setup["view"])
-    cap = bench.get("cap")
-    cap_episodes, cap_seconds = bench.get("cap_episodes"), bench.get("cap_seconds")
+    caps = Caps(bench["cap"], bench.get("cap_episodes"), bench.get("cap_seconds")) if "cap" in bench else None
     solve = json.loads((folder / "solve.json").read_text()) if (folder / "solve.json").is_file() else None
     if row["solved"] and solve is None and setup.get("stop_on_solved", True):
         solve = {"gradient_steps": gradient_steps, "timesteps": timesteps}  # it stopped on the solve
@@ -363,14 +381,12 @@ def read_run(folder: Path) -> dict[str, Any] | None:
         gradient_steps=gradient_steps,
         timesteps=timesteps,
         wall_clock_s=round(float(state["wall_clock"]), 1),
-        cap=cap,
+        **(caps.record() if caps else dict.fromkeys(("cap", "cap_episodes", "cap_seconds"))),
         run_dir=str(folder),
-        cap_episodes=cap_episodes,
-        cap_seconds=cap_seconds,
     )
     if row["solved"]:
         row["status"] = "solved"
-    elif cap is not None and is_capped(row, cap, cap_episodes, cap_seconds):
+    elif caps is not None and caps.reached(row):
         row["status"] = "capped"
     else:
         row["status"] = "unfinished"
@@ -434,14 +450,12 @@ def launch(
     bench_setup: BenchSetup,
     seed: int,
     out: Path,
-    cap: int = DEFAULT_CAP,
+    caps: Caps = Caps(),
     after_solve: int = DEFAULT_AFTER_SOLVE,
     smoke: bool = False,
     progress_bar: bool = False,
     verbose: int = 1,
     log=print,
-    cap_episodes: int | None = None,
-    cap_seconds: float | None = None,
 ) -> str:
     """Train, continue or skip the run (``bench_setup``, ``seed``) in ``out``. Returns what it did:
     ``started``, ``resumed``, ``after-solve``, ``skipped`` (finished) or ``locked`` (another process
@@ -462,7 +476,7 @@ def launch(
         actions = []
         for _ in range(3):  # at most: start or resume, then the after-solve phase, then nothing to do
             if read_state(folder) is None:
-                setup = bench_setup.setup(seed, cap)
+                setup = bench_setup.setup(seed, caps.timesteps)
                 if smoke:
                     setup.config = smoke_config(bench_setup, folder)
                     setup.phase_steps = SMOKE_PHASE_STEPS
@@ -472,16 +486,16 @@ def launch(
                 _warn_if_stale(folder, bench_setup, seed, entry)
                 row = read_run(folder)
                 assert row is not None
-                action, kwargs = _next_step(folder, row, (cap, cap_episodes, cap_seconds), after_solve)
+                action, kwargs = _next_step(folder, row, caps, after_solve)
                 if action == "skipped" or action in actions:  # done, or no progress since the last try
                     if not actions:
                         log(f"{tag} finished ({row['status']}): skipped")
                     break
-                setup = Setup(total_timesteps=kwargs.pop("total_timesteps", cap))
-            caps = {"cap": cap, "cap_episodes": cap_episodes, "cap_seconds": cap_seconds}
-            _write(folder / "bench.json", json.dumps({"setup": bench_setup.name, **caps, "smoke": smoke}))
+                setup = Setup(total_timesteps=kwargs.pop("total_timesteps", caps.timesteps))
+            record = {"setup": bench_setup.name, **caps.record(), "smoke": smoke}
+            _write(folder / "bench.json", json.dumps(record))
             if action != "after-solve":
-                kwargs["callbacks"] = [RunCap(cap_episodes, cap_seconds)]
+                kwargs["callbacks"] = [RunCap(caps.episodes, caps.seconds)]
             log(f"{tag} {action}" + (f": {after_solve} more episodes" if action == "after-solve" else ""))
             summary = train(setup, progress_bar=progress_bar, verbose=verbose, **kwargs)
             actions.append(action)
@@ -499,14 +513,12 @@ def _record_solve(folder: Path, view: str) -> None:
     _write(folder / "solve.json", json.dumps({"gradient_steps": gradient_steps, "timesteps": timesteps}))
 
 
-def _next_step(
-    folder: Path, row: dict[str, Any], caps: tuple[int, int | None, float | None], after_solve: int
-) -> tuple[str, dict[str, Any]]:
+def _next_step(folder: Path, row: dict[str, Any], caps: Caps, after_solve: int) -> tuple[str, dict[str, Any]]:
     """What a checkpointed run needs next: ``skipped`` (nothing), ``resumed`` (towards the caps:
     timesteps, episodes, seconds) or ``after-solve`` (run.yml switched to train on past the
     solve, up to an episode)."""
     if not row["solved"]:
-        return ("skipped", {}) if is_capped(row, *caps) else ("resumed", {"resume": folder})
+        return ("skipped", {}) if caps.reached(row) else ("resumed", {"resume": folder})
     if not (folder / "solve.json").exists():
         _record_solve(folder, row["view"])
     target = row["episodes_to_solve"] + after_solve
@@ -716,6 +728,40 @@ def plot_episodes_to_solve(rows: list[dict[str, Any]], path: Path) -> None:
     plt.close(fig)
 
 
+def totals(rows: list[dict[str, Any]]) -> str:
+    """One sentence on the runs behind the table: how many, how they ended, the training time."""
+    count = {st: sum(r["status"] == st for r in rows) for st in ("solved", "capped", "unfinished")}
+    hours = sum(r["wall_clock_s"] for r in rows) / 3600
+    text = f"{len(rows)} runs: {count['solved']} solved, {count['capped']} capped"
+    text += f", {count['unfinished']} unfinished" if count["unfinished"] else ""
+    text += f"; {hours:.1f} hours of training in all (each run's training loop, summed)."
+    seeds = {s.name: sum(r["setup"] == s.name for r in rows) for s in SETUPS}
+    if short := [f"{name}: {n}" for name, n in seeds.items() if n < len(DEFAULT_SEEDS)]:
+        text += f" Setups with fewer than {len(DEFAULT_SEEDS)} seeds: {', '.join(short)}."
+    return text
+
+
+def publish(rows: list[dict[str, Any]], docs: Path, readme: Path) -> None:
+    """Put a full benchmark's results where the README shows them: the table (with ``totals``) between
+    the README's ``PUBLISH_BEGIN`` and ``PUBLISH_END`` lines, the plots in ``docs``, and runs.csv (run
+    folders relative to the results folder) and summary.md in ``docs/benchmark/``."""
+    text = Path(readme).read_text()
+    begin, end = text.find(PUBLISH_BEGIN), text.find(PUBLISH_END)
+    if begin < 0 or end < begin:
+        raise ValueError(f"{readme} has no {PUBLISH_BEGIN!r} line followed by a {PUBLISH_END!r} line")
+    if not rows:
+        raise ValueError("no runs to publish")
+    docs, table = Path(docs), markdown_table(rows)
+    (docs / "benchmark").mkdir(parents=True, exist_ok=True)
+    relative = ({**r, "run_dir": f"{r['setup']}/seed{r['seed']}"} for r in rows)
+    write_csv(relative, docs / "benchmark" / "runs.csv")
+    _write(docs / "benchmark" / "summary.md", table)
+    plot_learning_curves(rows, docs / "learning_curves.png")
+    plot_episodes_to_solve(rows, docs / "episodes_to_solve.png")
+    block = f"{PUBLISH_BEGIN}\n{totals(rows)}\n\n{table}\n{PUBLISH_END}"
+    _write(Path(readme), text[:begin] + block + text[end + len(PUBLISH_END) :])
+
+
 def report(out: Path, log=print) -> list[dict[str, Any]]:
     """runs.csv, both plots and summary.md from the run folders under ``out``; prints the table."""
     out = Path(out)
@@ -742,14 +788,12 @@ def run_benchmark(
     setups: Sequence[BenchSetup],
     seeds: Sequence[int],
     out: Path,
-    cap: int = DEFAULT_CAP,
+    caps: Caps = Caps(),
     after_solve: int = DEFAULT_AFTER_SOLVE,
     smoke: bool = False,
     progress_bar: bool = False,
     verbose: int = 1,
     log=print,
-    cap_episodes: int | None = None,
-    cap_seconds: float | None = None,
 ) -> dict[tuple[str, int], str]:
     """Launch (or skip) every (setup, seed), rewriting runs.csv after each; then the full report."""
     out = Path(out)
@@ -765,9 +809,8 @@ def run_benchmark(
     for bench_setup in setups:
         for seed in seeds:
             done[bench_setup.name, seed] = launch(
-                bench_setup, seed, out, cap, after_solve, smoke, progress_bar, verbose, log,
-                cap_episodes, cap_seconds,
-            )  # fmt: skip
+                bench_setup, seed, out, caps, after_solve, smoke, progress_bar, verbose, log
+            )
             write_csv(collect(out), Path(out) / "runs.csv")
     report(out, log)
     return done
@@ -802,6 +845,11 @@ def main(argv: list[str] | None = None) -> None:
         help=f"episodes a solved run trains on, to see a collapse (default {DEFAULT_AFTER_SOLVE}; 0: stop)",
     )
     parser.add_argument("--report", action="store_true", help="no training: CSV, plots and table only")
+    parser.add_argument(
+        "--publish",
+        action="store_true",
+        help="--report, then the table into README.md, the plots into docs/, runs.csv into docs/benchmark/",
+    )
     parser.add_argument("--list", action="store_true", help="print the matrix and each row's command")
     parser.add_argument("--smoke", action="store_true", help=f"CI: seed 0, {SMOKE_CAP} timesteps, tiny nets")
     parser.add_argument("--progress-bar", action="store_true")
@@ -814,19 +862,27 @@ def main(argv: list[str] | None = None) -> None:
         if (args.run is None) != (args.seed is None):
             raise ValueError("--run NAME and --seed S go together")
         out = args.out or (SMOKE_OUT if args.smoke else DEFAULT_OUT)
-        if args.report:
-            report(out)
+        if args.report or args.publish:
+            marker = Path(out) / "benchmark.json"
+            kind = json.loads(marker.read_text())["kind"] if marker.is_file() else None
+            if args.publish and kind != "full":
+                raise ValueError(f"{out} holds no full benchmark ({marker}: {kind}): nothing to publish")
+            rows = report(out)
+            if args.publish:
+                publish(rows, ROOT / "docs", ROOT / "README.md")
             return
         setups = select([args.run] if args.run else args.only)
         seeds = [args.seed] if args.run else args.seeds
         if args.smoke:
-            run_benchmark(setups, seeds[:1] if not args.run else seeds, out, SMOKE_CAP, 0, True, verbose=0)
+            seeds = seeds if args.run else seeds[:1]
+            run_benchmark(setups, seeds, out, Caps(SMOKE_CAP), 0, True, verbose=0)
         else:
-            run_benchmark(
-                setups, seeds, out, int(args.cap_timesteps), args.after_solve, False, args.progress_bar,
-                cap_episodes=args.cap_episodes or None,
-                cap_seconds=None if args.cap_minutes is None else 60 * args.cap_minutes,
-            )  # fmt: skip
+            caps = Caps(
+                int(args.cap_timesteps),
+                args.cap_episodes or None,
+                None if args.cap_minutes is None else 60 * args.cap_minutes,
+            )
+            run_benchmark(setups, seeds, out, caps, args.after_solve, False, args.progress_bar)
     except ValueError as e:
         sys.exit(f"error: {e}")
 

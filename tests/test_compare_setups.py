@@ -119,13 +119,13 @@ def test_an_unfinished_run_continues_from_its_checkpoint(tmp_path, spy):
     setup = cs.BY_NAME["joint-td3"]
     folder = cs.run_dir(tmp_path, setup.name, 0)
     quiet = dict(smoke=True, after_solve=0, verbose=0, log=lambda *a: None)
-    assert cs.launch(setup, 0, tmp_path, cap=200, **quiet) == "started"
+    assert cs.launch(setup, 0, tmp_path, caps=cs.Caps(200), **quiet) == "started"
     assert yaml.safe_load((folder / "run.yml").read_text())["setup"]["stop_on_solved"] is True
     first = cs.read_run(folder)
     assert first["status"] == "capped" and first["timesteps"] == 200
     lines = (folder / "scores.csv").read_text().splitlines()
 
-    assert cs.launch(setup, 0, tmp_path, cap=400, **quiet) == "resumed"  # a higher cap: it goes on
+    assert cs.launch(setup, 0, tmp_path, caps=cs.Caps(400), **quiet) == "resumed"  # a higher cap: it goes on
     caps = spy[-1].pop("callbacks")
     assert spy[-1] == {"resume": folder, "progress_bar": False, "verbose": 0}
     assert [type(c) for c in caps] == [cs.RunCap] and caps[0].episodes is None and caps[0].seconds is None
@@ -139,11 +139,11 @@ def test_an_unfinished_run_continues_from_its_checkpoint(tmp_path, spy):
     assert second["wall_clock_s"] >= first["wall_clock_s"]
 
     calls = len(spy)
-    assert cs.launch(setup, 0, tmp_path, cap=400, **quiet) == "skipped"
-    assert cs.launch(setup, 0, tmp_path, cap=300, **quiet) == "skipped"  # done beyond a lower cap too
+    assert cs.launch(setup, 0, tmp_path, caps=cs.Caps(400), **quiet) == "skipped"
+    assert cs.launch(setup, 0, tmp_path, caps=cs.Caps(300), **quiet) == "skipped"  # done past a lower cap too
     assert len(spy) == calls
     with pytest.raises(ValueError, match="holds a smoke run"):
-        cs.launch(setup, 0, tmp_path, cap=400, smoke=False, verbose=0, log=lambda *a: None)
+        cs.launch(setup, 0, tmp_path, caps=cs.Caps(400), smoke=False, verbose=0, log=lambda *a: None)
 
 
 @pytest.mark.parametrize("name", ["joint-td3", "independent-td3"])
@@ -151,13 +151,13 @@ def test_an_episode_cap_stops_an_unsolved_run_and_a_higher_one_continues_it(tmp_
     setup = cs.BY_NAME[name]
     folder = cs.run_dir(tmp_path, setup.name, 0)
     quiet = dict(smoke=True, after_solve=0, verbose=0, log=lambda *a: None)
-    assert cs.launch(setup, 0, tmp_path, cap=100_000, cap_episodes=6, **quiet) == "started"
+    assert cs.launch(setup, 0, tmp_path, caps=cs.Caps(100_000, episodes=6), **quiet) == "started"
     first = cs.read_run(folder)
     # far below the timestep cap: the episode cap stopped it (8 or 4 courts finish episodes together)
     assert first["status"] == "capped" and 6 <= first["episodes"] < 6 + 8 and first["timesteps"] < 2_000
     assert first["cap_episodes"] == 6 and json.loads((folder / "bench.json").read_text())["cap_episodes"] == 6
-    assert cs.launch(setup, 0, tmp_path, cap=100_000, cap_episodes=6, **quiet) == "skipped"
-    assert cs.launch(setup, 0, tmp_path, cap=100_000, cap_episodes=20, **quiet) == "resumed"
+    assert cs.launch(setup, 0, tmp_path, caps=cs.Caps(100_000, episodes=6), **quiet) == "skipped"
+    assert cs.launch(setup, 0, tmp_path, caps=cs.Caps(100_000, episodes=20), **quiet) == "resumed"
     second = cs.read_run(folder)
     assert second["status"] == "capped" and 20 <= second["episodes"] < 20 + 8
     assert second["timesteps"] > first["timesteps"]
@@ -166,7 +166,7 @@ def test_an_episode_cap_stops_an_unsolved_run_and_a_higher_one_continues_it(tmp_
 def test_a_time_cap_stops_a_run_after_its_first_step(tmp_path):
     setup = cs.BY_NAME["joint-td3"]  # 8 envs: one VecEnv step is 8 timesteps
     quiet = dict(smoke=True, after_solve=0, verbose=0, log=lambda *a: None)
-    assert cs.launch(setup, 0, tmp_path, cap=100_000, cap_seconds=0.0, **quiet) == "started"
+    assert cs.launch(setup, 0, tmp_path, caps=cs.Caps(100_000, seconds=0.0), **quiet) == "started"
     row = cs.read_run(cs.run_dir(tmp_path, setup.name, 0))
     assert row["status"] == "capped" and row["timesteps"] == 8 and row["cap_seconds"] == 0.0
 
@@ -193,7 +193,7 @@ def fake_solved_checkpoint(folder, episodes=100, score=0.6):
 def test_after_solve_trains_on_that_many_episodes_and_keeps_the_solve(tmp_path, spy, name):
     setup = cs.BY_NAME[name]
     folder = cs.run_dir(tmp_path, name, 0)
-    quiet = dict(cap=cs.SMOKE_CAP, smoke=True, verbose=0, log=lambda *a: None)
+    quiet = dict(caps=cs.Caps(cs.SMOKE_CAP), smoke=True, verbose=0, log=lambda *a: None)
     cs.launch(setup, 0, tmp_path, after_solve=0, **quiet)
     fake_solved_checkpoint(folder)
     solved = cs.read_run(folder)
@@ -301,6 +301,48 @@ def test_table_counts_unsolved_seeds_as_never_solving(tmp_path):
     assert joint["wall-clock to solve, median"] == "unsolved"
     with pytest.raises(ValueError, match="not a Markdown table"):
         cs.parse_markdown_table("| a | b |\n| x | y |\n")
+
+
+def test_caps_are_reached_at_the_first_of_timesteps_episodes_and_seconds():
+    row = {"timesteps": 100, "episodes": 10, "wall_clock_s": 5.0}
+    assert cs.Caps(100).reached(row) and not cs.Caps(101).reached(row)
+    assert cs.Caps(10**6, episodes=10).reached(row) and not cs.Caps(10**6, episodes=11).reached(row)
+    assert cs.Caps(10**6, seconds=5).reached(row) and not cs.Caps(10**6, seconds=5.5).reached(row)
+    assert cs.Caps(7, 8, 9.0).record() == {"cap": 7, "cap_episodes": 8, "cap_seconds": 9.0}
+
+
+def test_publish_replaces_the_readme_table_and_keeps_the_rest(tmp_path):
+    rows = [{**dict.fromkeys(cs.CSV_COLUMNS), **r, "wall_clock_s": 360.0} for r in synthetic_rows(tmp_path)]
+    readme = tmp_path / "README.md"
+    old = f"{cs.PUBLISH_BEGIN}\n| old | table |\n{cs.PUBLISH_END}"
+    readme.write_text(f"# before\n\n{old}\n\n## after\n")
+    cs.publish(rows, tmp_path / "docs", readme)
+    text = readme.read_text()
+    assert text.startswith("# before\n\n") and text.endswith("\n\n## after\n") and "| old |" not in text
+    block = text[text.index(cs.PUBLISH_BEGIN) : text.index(cs.PUBLISH_END)]
+    line = block.splitlines()[1]
+    assert line.startswith("10 runs: 7 solved, 3 capped; 1.0 hours of training")
+    assert "maddpg: 0" in line and "joint-td3:" not in line and "shared-ddpg:" not in line
+    table = cs.parse_markdown_table(block[block.index("|") :])
+    assert {r["setup"]: r["solved"] for r in table} == {"joint-td3": "2/5", "shared-ddpg": "5/5"}
+    assert (tmp_path / "docs" / "benchmark" / "summary.md").read_text() in text
+    published = cs.read_csv(tmp_path / "docs" / "benchmark" / "runs.csv")
+    assert len(published) == 10 and all(r["run_dir"] == f"{r['setup']}/seed{r['seed']}" for r in published)
+    for name in ("learning_curves.png", "episodes_to_solve.png"):
+        with Image.open(tmp_path / "docs" / name) as image:
+            assert image.format == "PNG"
+    cs.publish(rows[:7], tmp_path / "docs", readme)  # again, fewer seeds: the block is replaced, once
+    text = readme.read_text()
+    assert text.count(cs.PUBLISH_BEGIN) == 1 and "joint-td3: 2, " in text
+    readme.write_text("# no markers\n")
+    with pytest.raises(ValueError, match="has no .*begin.* line followed by"):
+        cs.publish(rows, tmp_path / "docs", readme)
+    assert readme.read_text() == "# no markers\n"
+
+
+def test_publish_refuses_a_smoke_benchmark(smoke):
+    with pytest.raises(SystemExit, match="holds no full benchmark .*smoke"):
+        cs.main(["--publish", "--out", str(smoke[0])])
 
 
 def test_plots_of_solved_and_unsolved_runs(tmp_path):
