@@ -67,7 +67,6 @@ DRIVERS = {  # a database URL without a driver: the first of these that is insta
 }
 DRIVER_PACKAGES = {"postgresql": "psycopg2-binary (or psycopg[binary])", "mysql": "pymysql"}
 NOISE_CALLBACK = "sb3_tennis.callbacks.ActionNoiseCallback"
-REPORT_CALLBACK = "sb3_tennis.tuning.TrialReportCallback"
 
 # --- search spaces -----------------------------------------------------------------------------
 # One function per algorithm: trial -> the entry keys to put into the view's zoo entry. The keys
@@ -229,22 +228,14 @@ class TrialProgress:
                 raise Diverged(f"diverged: non-finite weights in {name}")
 
 
-_LIVE: dict[int, TrialProgress] = {}  # trial number -> progress, for the callback below
-
-
 class TrialReportCallback(BaseCallback):
-    """tune.py's own callback: feeds a live trial's :class:`TrialProgress` from the episodes'
-    Tennis scores (``info["episode_score"]``, as :class:`~sb3_tennis.callbacks.TennisScoreCallback`
-    reads them) and reports to Optuna. A trial's YAML entry lists it under ``callback:`` with the
-    trial's number; it only works inside the tune.py process that runs that trial."""
+    """tune.py's own callback, given to the training command with ``train(callbacks=...)``: feeds
+    the trial's :class:`TrialProgress` from the episodes' Tennis scores (``info["episode_score"]``,
+    as :class:`~sb3_tennis.callbacks.TennisScoreCallback` reads them), which reports to Optuna."""
 
-    def __init__(self, trial: int, verbose: int = 0) -> None:
+    def __init__(self, progress: TrialProgress, verbose: int = 0) -> None:
         super().__init__(verbose)
-        if trial not in _LIVE:
-            raise ValueError(
-                f"no live tune.py trial {trial} in this process (TrialReportCallback is tune.py's)"
-            )
-        self.progress = _LIVE[trial]
+        self.progress = progress
 
     def _on_step(self) -> bool:
         p = self.progress
@@ -285,14 +276,11 @@ def run_trial(trial: optuna.Trial, setup: StudySetup, seed: int, folder: Path) -
     trials = folder / "trials"
     trials.mkdir(parents=True, exist_ok=True)
     config = trials / f"{trial.number}.yml"
-    run_entry = {
-        **entry,
-        "callback": [*entry.get("callback", []), {REPORT_CALLBACK: {"trial": trial.number}}],
-    }
-    header = f"# tune.py trial {trial.number} (its own callback included: not an entry to train with)\n"
-    config.write_text(header + yaml.safe_dump({ENV_IDS[setup.view]: run_entry}, sort_keys=False))
+    train_it = f"python -m sb3_tennis.train --view {setup.view} --algo {setup.algo} --obs {setup.obs}"
+    header = f"# tune.py trial {trial.number}. Train: {train_it} --config {config}\n"
+    config.write_text(header + yaml.safe_dump({ENV_IDS[setup.view]: entry}, sort_keys=False))
 
-    progress = _LIVE[trial.number] = TrialProgress(trial, setup.n_timesteps)
+    progress = TrialProgress(trial, setup.n_timesteps)
     run_dir = Path(tempfile.mkdtemp(prefix=f"{trial.number}-run-", dir=trials))
     try:
         summary = train(
@@ -308,6 +296,7 @@ def run_trial(trial: optuna.Trial, setup: StudySetup, seed: int, folder: Path) -
             out=run_dir,
             progress_bar=False,
             verbose=0,
+            callbacks=[TrialReportCallback(progress)],
         )
     except optuna.TrialPruned as e:
         trial.set_user_attr("pruned", str(e))
@@ -322,7 +311,6 @@ def run_trial(trial: optuna.Trial, setup: StudySetup, seed: int, folder: Path) -
     finally:
         trial.set_user_attr("timesteps", progress.timesteps)
         trial.set_user_attr("episodes", progress.tracker.episodes)
-        _LIVE.pop(trial.number, None)
         if (run_dir / "scores.csv").exists():
             shutil.copy(run_dir / "scores.csv", trials / f"{trial.number}.csv")
         shutil.rmtree(run_dir, ignore_errors=True)

@@ -92,6 +92,8 @@ def test_tiny_study_reports_its_objective_writes_plots_and_export(tiny_study):
         assert t.user_attrs["episodes"] == len(scores.read_text().splitlines()) - 1 > 0
         assert t.user_attrs["timesteps"] == math.ceil(BUDGET / rows) * rows  # the budget, to a VecEnv step
         assert t.user_attrs["worker"].endswith(f":{os.getpid()}")
+        entry = scores.with_suffix(".yml")  # the trial's entry, as the training command reads it
+        assert yaml.safe_load(entry.read_text()) == {ENV_IDS["shared"]: t.user_attrs["entry"]}
     best = max(trials, key=lambda t: t.value)
     assert summary["best"]["number"] == best.number and summary["best"]["value"] == best.value
     for name in ("optimization_history.png", "param_importances.png"):
