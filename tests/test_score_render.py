@@ -73,6 +73,30 @@ def test_human_render_without_display_says_so(monkeypatch):
         env.reset(seed=0)
 
 
+def test_human_render_shows_each_frame_in_one_window(monkeypatch):
+    import matplotlib
+    import matplotlib.pyplot as plt
+
+    matplotlib.use("Agg")  # no display here: a windowed backend's name, and no waiting
+    monkeypatch.setattr(matplotlib, "get_backend", lambda: "TkAgg")
+    pauses = []
+    monkeypatch.setattr(plt, "pause", pauses.append)
+    monkeypatch.setattr(plt, "ion", lambda: None)  # interactive mode would outlive the test
+    env = TennisParallelEnv(render_mode="human")
+    frames = TennisParallelEnv(render_mode="rgb_array")  # the same episode, drawn as arrays
+    assert env.reset(seed=3) is not None and frames.reset(seed=3) is not None
+    for _ in range(3):
+        actions = {agent: np.array([0.5, 1.0]) for agent in env.agents}
+        env.step(actions)
+        frames.step(actions)
+    figure = env._renderer._figure
+    assert pauses == [1 / env.metadata["render_fps"]] * 4  # the reset, then every step
+    assert len(figure.axes) == 1 and len(figure.axes[0].images) == 1  # one window, its image updated
+    np.testing.assert_array_equal(figure.axes[0].images[0].get_array(), frames.render())
+    env.close()
+    assert not plt.fignum_exists(figure.number) and env._renderer is None
+
+
 def test_record_match_writes_every_frame(tmp_path):
     path = tmp_path / "match.gif"
     scores = record_match(path, seed=1, episodes=2)
