@@ -69,6 +69,9 @@ Recorded per run (``<out>/runs.csv``, rewritten from the run folders after every
   solve" as they were at the solve. The models saved in the run folder are then those of the end
   of this phase.
 - ``status``: ``solved``, ``capped`` (not solved within the cap) or ``unfinished``.
+- ``resumes``: how often the run was continued towards its caps from its checkpoint (the
+  after-solve phase not counted). A resumed run starts new episodes and fresh noise at the
+  checkpoint, so its numbers differ from those of an uninterrupted run of the same seed.
 
 Outputs in ``--out``: ``runs.csv``, ``learning_curves.png`` (per setup, the median and min-max over
 seeds of the trailing 100-episode mean against episodes, a run that stopped held at its last value),
@@ -140,7 +143,7 @@ CSV_COLUMNS = (
     "env_steps_to_solve", "gradient_steps_to_solve", "timesteps_to_solve", "wall_clock_to_solve_s",
     "best_mean_100", "collapsed", "collapsed_at", "min_mean_after_solve", "episodes_after_solve",
     "final_mean_100", "episodes", "env_steps", "gradient_steps", "timesteps", "wall_clock_s", "cap",
-    "cap_episodes", "cap_seconds", "run_dir",
+    "cap_episodes", "cap_seconds", "resumes", "run_dir",
 )  # fmt: skip
 TABLE_COLUMNS = (
     "setup", "view", "algo", "obs", "solved", "episodes to solve, median (range)",
@@ -382,6 +385,7 @@ def read_run(folder: Path) -> dict[str, Any] | None:
         timesteps=timesteps,
         wall_clock_s=round(float(state["wall_clock"]), 1),
         **(caps.record() if caps else dict.fromkeys(("cap", "cap_episodes", "cap_seconds"))),
+        resumes=int(bench.get("resumes", 0)),
         run_dir=str(folder),
     )
     if row["solved"]:
@@ -492,7 +496,8 @@ def launch(
                         log(f"{tag} finished ({row['status']}): skipped")
                     break
                 setup = Setup(total_timesteps=kwargs.pop("total_timesteps", caps.timesteps))
-            record = {"setup": bench_setup.name, **caps.record(), "smoke": smoke}
+            resumes = int(bench.get("resumes", 0)) + actions.count("resumed") + (action == "resumed")
+            record = {"setup": bench_setup.name, **caps.record(), "smoke": smoke, "resumes": resumes}
             _write(folder / "bench.json", json.dumps(record))
             if action != "after-solve":
                 kwargs["callbacks"] = [RunCap(caps.episodes, caps.seconds)]
@@ -734,7 +739,9 @@ def totals(rows: list[dict[str, Any]]) -> str:
     hours = sum(r["wall_clock_s"] for r in rows) / 3600
     text = f"{len(rows)} runs: {count['solved']} solved, {count['capped']} capped"
     text += f", {count['unfinished']} unfinished" if count["unfinished"] else ""
-    text += f"; {hours:.1f} hours of training in all (each run's training loop, summed)."
+    text += f"; {hours:.1f} hours of training in all (each run's training loop, summed)"
+    resumed = [f"{r['setup']} seed {r['seed']}" for r in rows if r["resumes"]]
+    text += f"; resumed from a checkpoint: {', '.join(resumed)}." if resumed else "; none resumed."
     seeds = {s.name: sum(r["setup"] == s.name for r in rows) for s in SETUPS}
     if short := [f"{name}: {n}" for name, n in seeds.items() if n < len(DEFAULT_SEEDS)]:
         text += f" Setups with fewer than {len(DEFAULT_SEEDS)} seeds: {', '.join(short)}."

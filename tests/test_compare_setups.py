@@ -122,7 +122,7 @@ def test_an_unfinished_run_continues_from_its_checkpoint(tmp_path, spy):
     assert cs.launch(setup, 0, tmp_path, caps=cs.Caps(200), **quiet) == "started"
     assert yaml.safe_load((folder / "run.yml").read_text())["setup"]["stop_on_solved"] is True
     first = cs.read_run(folder)
-    assert first["status"] == "capped" and first["timesteps"] == 200
+    assert first["status"] == "capped" and first["timesteps"] == 200 and first["resumes"] == 0
     lines = (folder / "scores.csv").read_text().splitlines()
 
     assert cs.launch(setup, 0, tmp_path, caps=cs.Caps(400), **quiet) == "resumed"  # a higher cap: it goes on
@@ -131,6 +131,7 @@ def test_an_unfinished_run_continues_from_its_checkpoint(tmp_path, spy):
     assert [type(c) for c in caps] == [cs.RunCap] and caps[0].episodes is None and caps[0].seconds is None
     second = cs.read_run(folder)
     assert second["status"] == "capped" and second["timesteps"] == 400 and second["cap"] == 400
+    assert second["resumes"] == 1
     assert second["episodes"] > first["episodes"] and second["gradient_steps"] > first["gradient_steps"]
     after = (folder / "scores.csv").read_text().splitlines()
     assert after[: len(lines)] == lines  # the same run, continued: its first episodes are kept as they were
@@ -141,7 +142,7 @@ def test_an_unfinished_run_continues_from_its_checkpoint(tmp_path, spy):
     calls = len(spy)
     assert cs.launch(setup, 0, tmp_path, caps=cs.Caps(400), **quiet) == "skipped"
     assert cs.launch(setup, 0, tmp_path, caps=cs.Caps(300), **quiet) == "skipped"  # done past a lower cap too
-    assert len(spy) == calls
+    assert len(spy) == calls and cs.read_run(folder)["resumes"] == 1
     with pytest.raises(ValueError, match="holds a smoke run"):
         cs.launch(setup, 0, tmp_path, caps=cs.Caps(400), smoke=False, verbose=0, log=lambda *a: None)
 
@@ -313,6 +314,7 @@ def test_caps_are_reached_at_the_first_of_timesteps_episodes_and_seconds():
 
 def test_publish_replaces_the_readme_table_and_keeps_the_rest(tmp_path):
     rows = [{**dict.fromkeys(cs.CSV_COLUMNS), **r, "wall_clock_s": 360.0} for r in synthetic_rows(tmp_path)]
+    rows[1]["resumes"] = 2
     readme = tmp_path / "README.md"
     old = f"{cs.PUBLISH_BEGIN}\n| old | table |\n{cs.PUBLISH_END}"
     readme.write_text(f"# before\n\n{old}\n\n## after\n")
@@ -323,6 +325,7 @@ def test_publish_replaces_the_readme_table_and_keeps_the_rest(tmp_path):
     line = block.splitlines()[1]
     assert line.startswith("10 runs: 7 solved, 3 capped; 1.0 hours of training")
     assert "maddpg: 0" in line and "joint-td3:" not in line and "shared-ddpg:" not in line
+    assert "resumed from a checkpoint: shared-ddpg seed 1." in line
     table = cs.parse_markdown_table(block[block.index("|") :])
     assert {r["setup"]: r["solved"] for r in table} == {"joint-td3": "2/5", "shared-ddpg": "5/5"}
     assert (tmp_path / "docs" / "benchmark" / "summary.md").read_text() in text
