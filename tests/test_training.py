@@ -1,6 +1,7 @@
 """SB3's DDPG and TD3 on every view; callbacks; the training command and its configs."""
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -201,6 +202,17 @@ def test_training_command_writes_every_file_and_resumes(tmp_path, view):
     cols = read_scores(out / "scores.csv")
     assert cols["episode"] == list(range(1, resumed["episodes"] + 1))
     assert cols["steps"] == sorted(cols["steps"])  # the step count continues
+
+
+@pytest.mark.parametrize("view", ["shared", "selfplay"])
+def test_a_resumed_run_is_deterministic_from_its_checkpoint(tmp_path, view):
+    setup = Setup(view=view, algo="ddpg", config=tiny_config(tmp_path), total_timesteps=400)
+    train(setup, tmp_path / "a", progress_bar=False, verbose=0)
+    shutil.copytree(tmp_path / "a", tmp_path / "b")
+    for name in "ab":
+        train(Setup(total_timesteps=1200), resume=tmp_path / name, progress_bar=False, verbose=0)
+    a, b = (read_scores(tmp_path / name / "scores.csv") for name in "ab")
+    assert len(a["episode"]) > 20 and a["steps"] == b["steps"] and a["score"] == b["score"]
 
 
 def test_training_command_refuses_bad_input_before_training(tmp_path):
