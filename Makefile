@@ -6,8 +6,8 @@ STAMP := $(VENV)/.installed
 
 RUN ?= runs/default
 # The default setup: the measured best of benchmarks/compare_setups.py (README, "Comparing the setups"):
-# MADDPG with a shared actor on the joint view, zoo_configs/maddpg.yml.
-SETUP ?= --view joint --algo maddpg
+# DDPG self-play on the self-play view, the TennisSelfPlay-v0 entry of zoo_configs/ddpg.yml.
+SETUP ?= --view selfplay --algo ddpg
 
 .PHONY: setup train demo test lint format bench clean
 
