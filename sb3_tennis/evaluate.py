@@ -1,7 +1,7 @@
 """Play a trained run (or model) for 100 episodes, print the mean score, optionally record a GIF.
 
-    python -m sb3_tennis.evaluate runs/shared-ddpg-local-seed0
-    python -m sb3_tennis.evaluate runs/shared-ddpg-local-seed0/model.zip --video match.gif
+    python -m sb3_tennis.evaluate runs/selfplay-ddpg-local-seed0
+    python -m sb3_tennis.evaluate runs/selfplay-ddpg-local-seed0/model.zip --video match.gif
 
 The policies act deterministically. The episodes are played on a batch of courts at once (court i
 seeded with ``seed + i``), so 100 full-length episodes take seconds.
