@@ -29,10 +29,26 @@ if str(ROOT) not in sys.path:  # run as a script: benchmarks/ is then not import
     sys.path.insert(0, str(ROOT))
 
 from benchmarks.compare_setups import SEED_REPORT_EPISODES, RunCap  # noqa: E402
-from sb3_tennis.train import Setup, train  # noqa: E402
+from sb3_tennis.config import read_entry  # noqa: E402
+from sb3_tennis.train import Setup, train, zoo_config_path  # noqa: E402
 
 DEFAULT_OUT = ROOT / "benchmarks" / "results-levers"
-COLUMNS = ("variant", "seed", "solved_at", "episodes", "env_steps", "timesteps", "wall_clock", "best_mean")
+COLUMNS = (
+    "variant", "seed", "solved_at", "episodes", "env_steps", "timesteps", "gradient_steps", "wall_clock",
+    "best_mean",
+)  # fmt: skip
+COURSE_NOISE = {"noise_type": "course-ou", "sigma": 0.1, "theta": 0.15}
+
+
+def noise(**kwargs: Any) -> list[dict[str, Any]]:
+    """A ``callback:`` list with the noise callback only."""
+    return [{"sb3_tennis.callbacks.ActionNoiseCallback": kwargs}]
+
+
+def course(**overrides: Any) -> dict[str, Any]:
+    """A variant of the course-style baseline (``zoo_configs/ddpg.yml:course``, shared view)."""
+    return {"entry": "course", **overrides}
+
 
 VARIANTS: dict[str, dict[str, Any]] = {
     "base": {},  # the entry as it is: 8 courts, 4 gradient steps per step (0.5 per court step)
@@ -54,6 +70,22 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "maddpg-4envs": {"view": "joint", "algo": "maddpg", "n_envs": 4},
     "maddpg-2envs": {"view": "joint", "algo": "maddpg", "n_envs": 2},
     "maddpg-b512": {"view": "joint", "algo": "maddpg", "batch_size": 512},
+    # The course-style baseline and its levers, one at a time.
+    "course": course(),
+    "course-layernorm": course(policy_kwargs="dict(net_arch=[128, 128], norm='layer')"),
+    "course-nonorm": course(policy_kwargs="dict(net_arch=[128, 128], norm=None)"),
+    "course-sb3-mlp": course(policy="MlpPolicy", policy_kwargs="dict(net_arch=[128, 128])"),
+    "course-gaussian-ou": course(
+        callback=noise(noise_type="ornstein-uhlenbeck", sigma=0.2, theta=0.15, dt=1.0)
+    ),
+    "course-sigma-decay": course(callback=noise(**COURSE_NOISE, final_sigma=0.0, decay_steps=30_000)),
+    "course-nstep3": course(n_steps=3),
+    "course-utd2": course(gradient_steps=2),
+    "course-utd8": course(gradient_steps=8),
+    "course-2courts": course(env_kwargs={"n_courts": 2}),
+    "course-8courts": course(env_kwargs={"n_courts": 8}),
+    "course-b256": course(batch_size=256),
+    "course-td3": course(algo="td3"),
     "utd4-1court-sigma-decay": {
         "env_kwargs": {"n_courts": 1},
         "callback": [
@@ -72,9 +104,21 @@ VARIANTS: dict[str, dict[str, Any]] = {
 }
 
 
-def base_entry(view: str = "shared", algo: str = "ddpg") -> dict[str, Any]:
-    """The view's entry in zoo_configs/<algo>.yml, as ``python -m sb3_tennis.train`` reads it."""
+def base_entry(view: str = "shared", algo: str = "ddpg", entry: str | None = None) -> dict[str, Any]:
+    """The view's entry in zoo_configs/<algo>.yml (or the entry ``entry`` of zoo_configs/ddpg.yml),
+    as ``python -m sb3_tennis.train`` reads it."""
+    if entry is not None:
+        return read_entry(zoo_config_path("ddpg"), entry)[1]
     return Setup(view, algo).entry()[1]
+
+
+def done_runs(out: Path) -> set[tuple[str, int]]:
+    """(variant, seed) of the rows already in levers.csv: a re-run skips them."""
+    path = out / "levers.csv"
+    if not path.exists():
+        return set()
+    with open(path, newline="") as f:
+        return {(row["variant"], int(row["seed"])) for row in csv.DictReader(f)}
 
 
 def run_variant(name: str, seed: int, out: Path, cap_episodes: int, cap_seconds: float) -> dict[str, Any]:
@@ -84,10 +128,11 @@ def run_variant(name: str, seed: int, out: Path, cap_episodes: int, cap_seconds:
     folder.mkdir(parents=True, exist_ok=True)
     config = folder / "variant.yml"
     overrides = dict(VARIANTS[name])
-    view, algo, obs = (
-        overrides.pop(k, d) for k, d in (("view", "shared"), ("algo", "ddpg"), ("obs", "local"))
+    view, algo, obs, entry = (
+        overrides.pop(k, d)
+        for k, d in (("view", "shared"), ("algo", "ddpg"), ("obs", "local"), ("entry", None))
     )
-    config.write_text(yaml.safe_dump({name: {**base_entry(view, algo), **overrides}}, sort_keys=False))
+    config.write_text(yaml.safe_dump({name: {**base_entry(view, algo, entry), **overrides}}, sort_keys=False))
     summary = train(
         Setup(view, algo, obs, seed=seed, config=f"{config}:{name}", total_timesteps=10**8),
         out=folder,
@@ -126,8 +171,12 @@ def main(argv: list[str] | None = None) -> None:
         print(Path(args.out, "levers.csv").read_text())
         return
     try:
+        done = done_runs(args.out)
         for name in args.variants:
             for seed in args.seed:
+                if (name, seed) in done:
+                    print(f"{name} seed {seed}: in {args.out / 'levers.csv'} already, skipped", flush=True)
+                    continue
                 print(run_variant(name, seed, args.out, args.cap_episodes, args.cap_seconds), flush=True)
     except ValueError as e:
         sys.exit(f"error: {e}")

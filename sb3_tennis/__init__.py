@@ -1,5 +1,7 @@
 """sb3-tennis: the Unity ML-Agents 0.4 Tennis task in pure Python, for Stable-Baselines3."""
 
+import sys
+
 import gymnasium
 
 from sb3_tennis import tennis_v0
@@ -18,6 +20,11 @@ def __getattr__(name: str):
         return MADDPG
     raise AttributeError(f"module 'sb3_tennis' has no attribute {name!r}")
 
+
+# rl_zoo3 imports SB3, then its --gym-packages: register the policy aliases (policy: CoursePolicy)
+# for its configs then. Without SB3 loaded, importing sb3_tennis stays light.
+if "stable_baselines3" in sys.modules:
+    import sb3_tennis.policies  # noqa: F401
 
 # The Gymnasium views, for gym.make and rl_zoo3's --gym-packages sb3_tennis. Their options are
 # gym.make kwargs. Truncation (max_cycles, 1001 steps by default) is the env's own: no TimeLimit.

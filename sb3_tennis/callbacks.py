@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.noise import ActionNoise, VectorizedActionNoise
 
 from sb3_tennis.score import SOLVED_MEAN, SOLVED_WINDOW, ScoreTracker
 
@@ -108,14 +109,50 @@ class TennisScoreCallback(BaseCallback):
             self._csv = None
 
 
+class CourseOUActionNoise(ActionNoise):
+    """The Udacity course code's Ornstein-Uhlenbeck process (``ddpg-bipedal/ddpg_agent.py``,
+    ``OUNoise``), exactly: ``x += theta * (0 - x) + sigma * U[0, 1)`` per component, from 0 at
+    every reset (the course resets it at the start of each episode).
+
+    Its increments are uniform on [0, 1), not Gaussian, so the process drifts to
+    ``+sigma / (2 theta)`` per component and stays positive (+0.375 for sigma 0.15, theta 0.2;
+    +0.33 for sigma 0.1, theta 0.15): it pushes both rackets towards the net and upwards. It draws
+    from NumPy's global generator, as SB3's own noises do, so the model's seed fixes it.
+    """
+
+    def __init__(self, n_actions: int, sigma: float = 0.2, theta: float = 0.15) -> None:
+        super().__init__()
+        self._sigma = sigma * np.ones(n_actions)
+        self._theta = theta
+        self.reset()
+
+    def reset(self) -> None:
+        self.state = np.zeros_like(self._sigma)
+
+    def __call__(self) -> np.ndarray:
+        self.state = self.state - self._theta * self.state + self._sigma * np.random.random(len(self.state))  # noqa: NPY002
+        return self.state.copy()
+
+    def __repr__(self) -> str:
+        return f"CourseOUActionNoise(sigma={self._sigma}, theta={self._theta})"
+
+
 class ActionNoiseCallback(BaseCallback):
     """Install exploration noise that rl_zoo3's ``noise_type``/``noise_std`` cannot express, and
     optionally decay it: put it in a zoo config's ``callback:`` list.
 
-    ``ornstein-uhlenbeck`` with ``dt=1`` is the course code's noise (theta 0.15, sigma 0.2 there):
-    SB3's default ``dt=0.01`` drifts so slowly that the rackets barely explore. ``sigma`` decays
-    linearly to ``final_sigma`` over ``decay_steps`` of the model's timesteps (no decay if None).
+    - ``course-ou``: the course code's process, :class:`CourseOUActionNoise` (uniform increments,
+      a positive drift; ``dt`` does not apply).
+    - ``ornstein-uhlenbeck``: SB3's Gaussian Ornstein-Uhlenbeck process at ``dt`` (1 by default:
+      SB3's default ``dt=0.01`` drifts so slowly that the rackets barely explore).
+    - ``normal``: Gaussian noise, independent at each step.
+
+    Each row of a vectorised env has its own process, reset when its episode ends. ``sigma``
+    decays linearly to ``final_sigma`` over ``decay_steps`` of the model's timesteps (no decay if
+    None).
     """
+
+    NOISE_TYPES = ("course-ou", "ornstein-uhlenbeck", "normal")
 
     def __init__(
         self,
@@ -128,22 +165,25 @@ class ActionNoiseCallback(BaseCallback):
         verbose: int = 0,
     ) -> None:
         super().__init__(verbose)
-        if noise_type not in ("ornstein-uhlenbeck", "normal"):
-            raise ValueError(f"unknown noise_type {noise_type!r}; expected 'ornstein-uhlenbeck' or 'normal'")
+        if noise_type not in self.NOISE_TYPES:
+            raise ValueError(f"unknown noise_type {noise_type!r}; expected one of {list(self.NOISE_TYPES)}")
         if (final_sigma is None) != (decay_steps is None):
             raise ValueError("final_sigma and decay_steps go together")
         self.noise_type, self.sigma, self.theta, self.dt = noise_type, sigma, theta, dt
         self.final_sigma, self.decay_steps = final_sigma, decay_steps
 
-    def _on_training_start(self) -> None:
-        from stable_baselines3.common.noise import VectorizedActionNoise
-
+    def make_noise(self, n_actions: int) -> ActionNoise:
         from sb3_tennis.config import make_action_noise
 
-        n_actions = self.model.action_space.shape[0]
+        if self.noise_type == "course-ou":
+            return CourseOUActionNoise(n_actions, self.sigma, self.theta)
         ou = {"theta": self.theta, "dt": self.dt} if self.noise_type == "ornstein-uhlenbeck" else {}
-        noise = make_action_noise(self.noise_type, self.sigma, n_actions, **ou)
+        return make_action_noise(self.noise_type, self.sigma, n_actions, **ou)
+
+    def _on_training_start(self) -> None:
+        n_actions = self.model.action_space.shape[0]
         n_envs = self.training_env.num_envs
+        noise = self.make_noise(n_actions)
         self.model.action_noise = VectorizedActionNoise(noise, n_envs) if n_envs > 1 else noise
         self._set_sigma(self.current_sigma())
 

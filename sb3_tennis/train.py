@@ -44,6 +44,7 @@ CHECKPOINT_EVERY = 20_000  # model timesteps between checkpoints
 def algorithms() -> dict[str, type]:
     from stable_baselines3 import DDPG, TD3
 
+    import sb3_tennis.policies  # noqa: F401  (registers the CoursePolicy alias)
     from sb3_tennis.maddpg import MADDPG
 
     return {"ddpg": DDPG, "td3": TD3, "maddpg": MADDPG}
@@ -348,6 +349,7 @@ def train(
         "episodes": t.episodes,
         "env_steps": score_cb.env_steps,
         "timesteps": sum(int(m.num_timesteps) for m in models),
+        "gradient_steps": sum(int(m._n_updates) for m in models),
         "wall_clock": round(score_cb.wall_clock(), 1),
         "this_session_s": round(time.perf_counter() - start, 1),
         "best_mean": None if t.best_mean == float("-inf") else round(t.best_mean, 4),

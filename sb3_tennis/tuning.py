@@ -71,7 +71,8 @@ NOISE_CALLBACK = "sb3_tennis.callbacks.ActionNoiseCallback"
 # --- search spaces -----------------------------------------------------------------------------
 # One function per algorithm: trial -> the entry keys to put into the view's zoo entry. The keys
 # are rl_zoo3's and the algorithm's constructor arguments, so the entry of the best trial is a zoo
-# entry as it is. Noise goes through ActionNoiseCallback (OU at dt = 1), as in zoo_configs.
+# entry as it is. Noise goes through ActionNoiseCallback (Gaussian OU at dt = 1, the course's
+# process or Gaussian noise), as in zoo_configs.
 
 NET_ARCHS = {"small": [64, 64], "medium": [128, 128], "big": [256, 256], "funnel": [256, 128]}
 
@@ -85,6 +86,19 @@ def _parallel_params(trial: optuna.Trial, view: str) -> tuple[dict[str, Any], in
     return {"n_envs": n_envs}, n_envs
 
 
+NOISE_TYPES = ["ornstein-uhlenbeck", "course-ou", "normal"]
+NETWORKS = ["mlp", "course-batch", "course-layer", "course-none"]  # MlpPolicy, or CoursePolicy's norm
+
+
+def _network_params(trial: optuna.Trial, net_arch: list[int]) -> dict[str, Any]:
+    """SB3's MlpPolicy or the course-style CoursePolicy with BatchNorm, LayerNorm or no norm."""
+    network = trial.suggest_categorical("network", NETWORKS)
+    if network == "mlp":
+        return {"policy": "MlpPolicy", "policy_kwargs": f"dict(net_arch={net_arch})"}
+    norm = {"course-batch": "'batch'", "course-layer": "'layer'", "course-none": "None"}[network]
+    return {"policy": "CoursePolicy", "policy_kwargs": f"dict(net_arch={net_arch}, norm={norm})"}
+
+
 def _off_policy_params(trial: optuna.Trial, view: str) -> dict[str, Any]:
     """What DDPG, TD3 and their relatives share: rl_zoo3's DDPG/TD3 space, plus the VecEnv width."""
     params, rows = _parallel_params(trial, view)
@@ -92,7 +106,7 @@ def _off_policy_params(trial: optuna.Trial, view: str) -> dict[str, Any]:
     # gradient steps per transition collected (rl_zoo3 ties gradient_steps to train_freq: 1 per
     # env step); here per row, so that it means the same for every VecEnv width
     updates = trial.suggest_categorical("updates_per_transition", [0.125, 0.25, 0.5, 1.0])
-    noise_type = trial.suggest_categorical("noise_type", ["ornstein-uhlenbeck", "normal"])
+    noise_type = trial.suggest_categorical("noise_type", NOISE_TYPES)
     noise_std = trial.suggest_float("noise_std", 0.05, 0.5)
     net_arch = trial.suggest_categorical("net_arch", list(NET_ARCHS))
     params.update(
@@ -117,12 +131,20 @@ def _td3_refinements(trial: optuna.Trial) -> dict[str, Any]:
     }
 
 
+def _sb3_params(trial: optuna.Trial, view: str) -> dict[str, Any]:
+    """SB3's DDPG and TD3: the shared space, the network kind and n-step returns."""
+    params = _off_policy_params(trial, view)
+    params.update(_network_params(trial, NET_ARCHS[trial.params["net_arch"]]))
+    params["n_steps"] = trial.suggest_categorical("n_steps", [1, 3])
+    return params
+
+
 def sample_ddpg_params(trial: optuna.Trial, view: str) -> dict[str, Any]:
-    return _off_policy_params(trial, view)
+    return _sb3_params(trial, view)
 
 
 def sample_td3_params(trial: optuna.Trial, view: str) -> dict[str, Any]:
-    return {**_off_policy_params(trial, view), **_td3_refinements(trial)}
+    return {**_sb3_params(trial, view), **_td3_refinements(trial)}
 
 
 def sample_maddpg_params(trial: optuna.Trial, view: str) -> dict[str, Any]:

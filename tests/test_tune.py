@@ -127,7 +127,14 @@ def test_exported_entry_loads_in_the_config_loader_and_trains(tiny_study, tmp_pa
     assert (
         entry["env_kwargs"] == {"n_courts": p["n_courts"]} and hp.algo_kwargs["batch_size"] == p["batch_size"]
     )
-    assert hp.algo_kwargs["policy_kwargs"] == {"net_arch": tuning.NET_ARCHS[p["net_arch"]]}
+    norm = {"mlp": {}, "course-batch": {"norm": "batch"}, "course-layer": {"norm": "layer"}}
+    norm["course-none"] = {"norm": None}
+    assert hp.algo_kwargs["policy_kwargs"] == {
+        "net_arch": tuning.NET_ARCHS[p["net_arch"]],
+        **norm[p["network"]],
+    }
+    assert hp.policy == ("MlpPolicy" if p["network"] == "mlp" else "CoursePolicy")
+    assert entry["n_steps"] == p["n_steps"]
     assert entry["policy_delay"] == p["policy_delay"] and isinstance(entry["n_timesteps"], int)
     ((cls, kwargs),) = hp.callbacks  # the noise callback only
     assert cls is ActionNoiseCallback and kwargs["sigma"] == p["noise_std"]

@@ -1,7 +1,8 @@
 # DDPG on the Tennis views, in rl-baselines3-zoo's schema (entries keyed by env id).
 # Read by `python -m sb3_tennis.train` and by rl_zoo3 itself (--conf-file zoo_configs/ddpg.yml).
-# Exploration: the course code's Ornstein-Uhlenbeck noise at dt = 1, installed by a callback
+# Exploration: SB3's Gaussian Ornstein-Uhlenbeck process at dt = 1, installed by a callback
 # (rl_zoo3's noise_type: ornstein-uhlenbeck has SB3's dt = 0.01, which barely explores here).
+# The course code's own process (uniform increments, drifting positive) is noise_type: course-ou.
 
 sb3_tennis/TennisShared-v0:
   n_timesteps: !!float 2e6
@@ -70,7 +71,8 @@ sb3_tennis/TennisJoint-v0:
 
 # The seed report's own configuration (two DDPG agents, Udacity's ddpg-bipedal code):
 # actor 24-256-128-2 (tanh), critic (24+2)-256-128-1, learning rates 1e-4 / 1e-4, batch 128,
-# buffer 1e5, gamma 0.99, tau 1e-3, OU noise theta 0.2 sigma 0.15 (dt 1), one update per step.
+# buffer 1e5, gamma 0.99, tau 1e-3, the course's OU noise (uniform increments) theta 0.2 sigma 0.15,
+# one update per step.
 # Not reproduced exactly by SB3: the report clips the critic's gradient norm at 1 (SB3's DDPG does
 # not clip), initialises layers with the course's fan-in uniform scheme, and concatenates the action
 # at the critic's first layer as SB3 does (24+2 in), so that part matches.
@@ -87,4 +89,26 @@ seed-report:
   learning_starts: 128
   policy_kwargs: "dict(net_arch=dict(pi=[256, 128], qf=[256, 128]))"
   callback:
-    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: ornstein-uhlenbeck, sigma: 0.15, theta: 0.2, dt: 1.0}
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: course-ou, sigma: 0.15, theta: 0.2}
+
+# The course's DDPG agent, as a Tennis solution built on udacity/deep-reinforcement-learning's
+# ddpg-bipedal code sets it: one actor and one critic for both rackets (the shared view, one court),
+# course-style networks 128-128 with BatchNorm after the first hidden layer and the action entering
+# the critic at its second layer, Adam 2e-4, batch 128, buffer 1e5, tau 1e-3, 4 updates per court
+# step (2 per racket), the course's noise (uniform increments) with sigma 0.1, theta 0.15.
+# Train it with: python -m sb3_tennis.train --view shared --config zoo_configs/ddpg.yml:course
+course:
+  n_timesteps: !!float 2e6
+  env_kwargs: {n_courts: 1}
+  policy: CoursePolicy
+  policy_kwargs: "dict(net_arch=[128, 128], norm='batch')"
+  learning_rate: !!float 2e-4
+  buffer_size: 100000
+  batch_size: 128
+  tau: 0.001
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 4
+  learning_starts: 64
+  callback:
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: course-ou, sigma: 0.1, theta: 0.15}

@@ -1,7 +1,8 @@
 # MADDPG (sb3_tennis.MADDPG) on the joint view, in rl-baselines3-zoo's schema.
 # Read by `python -m sb3_tennis.train --algo maddpg --view joint`. rl_zoo3 does not know the
 # algorithm: run it through the project's entry point (see the README).
-# Exploration: the course code's Ornstein-Uhlenbeck noise at dt = 1, installed by a callback.
+# Exploration: SB3's Gaussian Ornstein-Uhlenbeck process at dt = 1, installed by a callback
+# (the course code's own process, uniform increments drifting positive, is noise_type: course-ou).
 
 sb3_tennis/TennisJoint-v0:
   n_timesteps: !!float 2e6

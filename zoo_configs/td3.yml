@@ -1,7 +1,8 @@
 # TD3 on the Tennis views, in rl-baselines3-zoo's schema (entries keyed by env id).
 # Read by `python -m sb3_tennis.train` and by rl_zoo3 itself (--conf-file zoo_configs/td3.yml).
-# Exploration: the course code's Ornstein-Uhlenbeck noise at dt = 1, installed by a callback
+# Exploration: SB3's Gaussian Ornstein-Uhlenbeck process at dt = 1, installed by a callback
 # (rl_zoo3's noise_type: ornstein-uhlenbeck has SB3's dt = 0.01, which barely explores here).
+# The course code's own process (uniform increments, drifting positive) is noise_type: course-ou.
 
 sb3_tennis/TennisShared-v0:
   n_timesteps: !!float 2e6

@@ -1,0 +1,150 @@
+# ruff: noqa: NPY002  (the noise draws from NumPy's global generator, as SB3's own noises do)
+"""The course's exploration noise and the course-style networks (``CoursePolicy``)."""
+
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3 import DDPG, TD3
+from stable_baselines3.common.noise import VectorizedActionNoise
+from torch import nn
+
+from sb3_tennis.callbacks import ActionNoiseCallback, CourseOUActionNoise
+from sb3_tennis.config import read_entry, resolve
+from sb3_tennis.policies import CoursePolicy
+from sb3_tennis.train import algorithms, zoo_config_path
+from sb3_tennis.wrappers import TennisSharedVecEnv
+
+TINY = dict(learning_starts=40, batch_size=16, buffer_size=1000, device="cpu", seed=0)
+
+
+def shared_env(n_courts=2):
+    env = TennisSharedVecEnv(n_courts)
+    env.seed(0)
+    return env
+
+
+# --- the course's noise ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("sigma, theta", [(0.15, 0.2), (0.1, 0.15)])
+def test_course_ou_drifts_to_sigma_over_two_theta_and_stays_positive(sigma, theta):
+    np.random.seed(0)
+    noise = CourseOUActionNoise(2, sigma, theta)
+    samples = np.array([noise() for _ in range(20_000)])
+    assert (samples > 0).all()  # uniform increments on [0, 1): the process never goes below 0
+    assert samples[1000:].mean(axis=0) == pytest.approx([sigma / (2 * theta)] * 2, rel=0.02)
+    # A Gaussian OU process at the same sigma and theta would have mean 0.
+    assert samples[1000:].mean() > 0.3
+
+
+def test_course_ou_is_the_course_recursion_and_resets_to_zero():
+    np.random.seed(3)
+    u1, u2 = np.random.random(3), np.random.random(3)
+    np.random.seed(3)
+    noise = CourseOUActionNoise(3, sigma=0.2, theta=0.15)
+    first, second = noise(), noise()
+    assert np.allclose(first, 0.2 * u1)  # from x = 0: dx = theta * (0 - 0) + sigma * U[0, 1)
+    assert np.allclose(second, first + 0.15 * (0 - first) + 0.2 * u2)
+    for _ in range(50):
+        noise()
+    noise.reset()
+    assert np.array_equal(noise.state, np.zeros(3))
+
+
+def test_course_ou_one_process_per_row_each_reset_alone():
+    np.random.seed(0)
+    vec = VectorizedActionNoise(CourseOUActionNoise(2, 0.2, 0.15), n_envs=3)
+    for _ in range(30):
+        vec()
+    vec.reset(indices=[1])  # what SB3 does for a row whose episode ended
+    states = [n.state for n in vec.noises]
+    assert np.array_equal(states[1], np.zeros(2))
+    assert (states[0] > 0).all() and (states[2] > 0).all()
+
+
+def test_noise_callback_installs_course_ou_per_row_and_decays_its_sigma():
+    env = shared_env()
+    model = DDPG("MlpPolicy", env, policy_kwargs=dict(net_arch=[16]), **TINY)
+    cb = ActionNoiseCallback("course-ou", sigma=0.15, theta=0.2, final_sigma=0.05, decay_steps=100)
+    model.learn(200, callback=cb)
+    noises = model.action_noise.noises
+    assert len(noises) == env.num_envs
+    assert all(isinstance(n, CourseOUActionNoise) and n._theta == 0.2 for n in noises)
+    assert np.allclose(noises[0]._sigma, 0.05)
+
+
+def test_seed_report_entry_uses_the_course_noise():
+    entry = read_entry(zoo_config_path("ddpg"), "seed-report")[1]
+    (noise,) = [c["sb3_tennis.callbacks.ActionNoiseCallback"] for c in entry["callback"]]
+    assert noise["noise_type"] == "course-ou" and noise["sigma"] == 0.15 and noise["theta"] == 0.2
+
+
+# --- course-style networks ---------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("algo", [DDPG, TD3])
+def test_course_policy_networks_have_the_course_layout(algo):
+    env = shared_env()
+    model = algo("CoursePolicy", env, policy_kwargs=dict(net_arch=[64, 32]), **TINY)
+    policy = model.policy
+    assert isinstance(policy, CoursePolicy)
+    first = policy.actor.mu[0]
+    assert [type(m) for m in first] == [nn.Linear, nn.BatchNorm1d, nn.ReLU]
+    out = policy.actor.mu[-2]
+    assert out.weight.abs().max() <= 3e-3
+    assert first[0].weight.abs().max() <= 1 / np.sqrt(64)  # the course's hidden_init: 1/sqrt(size(0))
+    n_critics = 1 if algo is DDPG else 2
+    assert len(policy.critic.q_networks) == n_critics
+    for q in policy.critic.q_networks:
+        assert q.first[0].in_features == 24  # the state alone in the critic's first layer
+        assert q.rest[0].in_features == 64 + 2  # the action joins at the second layer
+        assert isinstance(q.first[1], nn.BatchNorm1d)
+
+
+@pytest.mark.parametrize("norm, layer", [("layer", nn.LayerNorm), (None, None)])
+def test_course_policy_norm_choice(norm, layer):
+    model = DDPG("CoursePolicy", shared_env(), policy_kwargs=dict(norm=norm), **TINY)
+    kinds = [type(m) for m in model.policy.actor.mu[0]]
+    assert kinds == ([nn.Linear, layer, nn.ReLU] if layer else [nn.Linear, nn.ReLU])
+    with pytest.raises(ValueError, match="norm='group'"):
+        DDPG("CoursePolicy", shared_env(), policy_kwargs=dict(norm="group"), **TINY)
+
+
+def test_course_policy_acts_on_running_statistics_and_learns_them():
+    env = shared_env()
+    model = DDPG("CoursePolicy", env, **TINY)
+    bn = model.policy.actor.mu[0][1]
+    model.learn(300)
+    stats = bn.running_mean.clone()
+    assert not th.allclose(stats, th.zeros_like(stats))  # training batches updated them
+    obs = env.reset()
+    batch, _ = model.predict(obs, deterministic=True)
+    alone = np.concatenate([model.predict(o[None], deterministic=True)[0] for o in obs])
+    # Eval mode: each row's action is independent of the rest of the batch (batch statistics
+    # would mix the rows, and fail outright on a batch of one).
+    assert np.allclose(batch, alone, atol=1e-6)
+    assert th.equal(bn.running_mean, stats)  # acting does not move the statistics
+    assert model.policy.actor_target.mu[0][1].training is False
+
+
+@pytest.mark.parametrize("algo", [DDPG, TD3])
+def test_course_policy_save_load_round_trip(algo, tmp_path):
+    env = shared_env()
+    model = algo("CoursePolicy", env, policy_kwargs=dict(norm="batch"), **TINY)
+    model.learn(200)
+    model.save(tmp_path / "m.zip")
+    loaded = algo.load(tmp_path / "m.zip", env=env, device="cpu")
+    assert isinstance(loaded.policy, CoursePolicy) and loaded.policy.norm == "batch"
+    a, b = model.policy.state_dict(), loaded.policy.state_dict()
+    assert a.keys() == b.keys() and all(th.equal(a[k], b[k]) for k in a)  # running stats included
+    obs = env.reset()
+    assert np.array_equal(model.predict(obs)[0], loaded.predict(obs)[0])
+    loaded.learn(100)  # and it trains on from there
+
+
+def test_course_entry_trains_through_the_project_loader():
+    entry = read_entry(zoo_config_path("ddpg"), "course")[1]
+    hp = resolve(entry, algorithms()["ddpg"])
+    assert hp.policy == "CoursePolicy" and hp.algo_kwargs["policy_kwargs"]["norm"] == "batch"
+    model = DDPG(hp.policy, shared_env(1), **{**hp.algo_kwargs, "buffer_size": 1000}, device="cpu")
+    assert isinstance(model.policy, CoursePolicy)
