@@ -85,7 +85,12 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "course-2courts": course(env_kwargs={"n_courts": 2}),
     "course-8courts": course(env_kwargs={"n_courts": 8}),
     "course-b256": course(batch_size=256),
-    "course-td3": course(algo="td3"),
+    "course-td3": course(algo="td3"),  # TD3's three refinements on top, then each one removed:
+    "course-td3-no-smoothing": course(algo="td3", target_policy_noise=0.0),
+    "course-td3-one-critic": course(
+        algo="td3", policy_kwargs="dict(net_arch=[128, 128], norm='batch', n_critics=1)"
+    ),
+    "course-td3-no-delay": course(algo="td3", policy_delay=1),
     "utd4-1court-sigma-decay": {
         "env_kwargs": {"n_courts": 1},
         "callback": [

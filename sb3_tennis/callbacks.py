@@ -202,3 +202,33 @@ class ActionNoiseCallback(BaseCallback):
         if self.decay_steps is not None:
             self._set_sigma(self.current_sigma())
         return True
+
+
+class GradientStepsCallback(BaseCallback):
+    """A schedule for the model's ``gradient_steps`` (updates per env step): many updates while
+    episodes are short and data scarce, fewer once the rackets rally. Put it in a zoo config's
+    ``callback:`` list, e.g. ``{schedule: {0: 16, 20000: 2}}``: 16 gradient steps per env step
+    from the start, 2 from the model's 20,000th timestep on.
+
+    :param schedule: model timestep -> ``gradient_steps`` from that timestep on; needs 0.
+    """
+
+    def __init__(self, schedule: dict[int, int], verbose: int = 0) -> None:
+        super().__init__(verbose)
+        points = sorted((int(t), int(g)) for t, g in dict(schedule).items())
+        if not points or points[0][0] != 0 or any(t < 0 or g < 1 for t, g in points):
+            raise ValueError(
+                f"schedule={schedule!r}: expected {{timestep: gradient_steps}} from timestep 0 on, "
+                "with timesteps >= 0 and gradient_steps >= 1"
+            )
+        self.schedule = points
+
+    def gradient_steps_at(self, timestep: int) -> int:
+        return [g for t, g in self.schedule if t <= timestep][-1]
+
+    def _on_training_start(self) -> None:
+        self.model.gradient_steps = self.gradient_steps_at(self.num_timesteps)
+
+    def _on_step(self) -> bool:
+        self.model.gradient_steps = self.gradient_steps_at(self.num_timesteps)
+        return True

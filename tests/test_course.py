@@ -8,7 +8,7 @@ from stable_baselines3 import DDPG, TD3
 from stable_baselines3.common.noise import VectorizedActionNoise
 from torch import nn
 
-from sb3_tennis.callbacks import ActionNoiseCallback, CourseOUActionNoise
+from sb3_tennis.callbacks import ActionNoiseCallback, CourseOUActionNoise, GradientStepsCallback
 from sb3_tennis.config import read_entry, resolve
 from sb3_tennis.policies import CoursePolicy
 from sb3_tennis.train import algorithms, zoo_config_path
@@ -148,3 +148,17 @@ def test_course_entry_trains_through_the_project_loader():
     assert hp.policy == "CoursePolicy" and hp.algo_kwargs["policy_kwargs"]["norm"] == "batch"
     model = DDPG(hp.policy, shared_env(1), **{**hp.algo_kwargs, "buffer_size": 1000}, device="cpu")
     assert isinstance(model.policy, CoursePolicy)
+
+
+def test_gradient_steps_schedule_sets_the_updates_per_step():
+    env = shared_env(1)
+    model = DDPG("MlpPolicy", env, policy_kwargs=dict(net_arch=[16]), gradient_steps=1, **TINY)
+    cb = GradientStepsCallback({0: 3, 100: 1})
+    model.learn(100, callback=cb)  # 50 env steps of 2 rows; updates after timestep 40 (step 21 on)
+    assert model.gradient_steps == 1 and cb.gradient_steps_at(99) == 3
+    assert model._n_updates == 29 * 3 + 1  # steps 21-49 at 3 updates, step 50 (timestep 100) at 1
+    model.learn(100, callback=cb, reset_num_timesteps=False)
+    assert model._n_updates == 88 + 50  # 1 per env step from timestep 100 on
+    for bad in ({10: 2}, {0: 0}, {}):
+        with pytest.raises(ValueError, match="schedule="):
+            GradientStepsCallback(bad)
