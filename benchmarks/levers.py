@@ -91,6 +91,17 @@ VARIANTS: dict[str, dict[str, Any]] = {
         algo="td3", policy_kwargs="dict(net_arch=[128, 128], norm='batch', n_critics=1)"
     ),
     "course-td3-no-delay": course(algo="td3", policy_delay=1),
+    # sb3-contrib's CrossQ and TQC, their shared-view entries on one court (4 updates per court step)
+    "crossq-1court": {"algo": "crossq", "env_kwargs": {"n_courts": 1}},
+    "tqc-1court": {"algo": "tqc", "env_kwargs": {"n_courts": 1}},
+    # the course baseline with many updates while episodes are short (timesteps: 2 per court step)
+    "course-layernorm-utd16-early": course(
+        policy_kwargs="dict(net_arch=[128, 128], norm='layer')",
+        callback=[
+            *noise(**COURSE_NOISE),
+            {"sb3_tennis.callbacks.GradientStepsCallback": {"schedule": {0: 16, 10_000: 4}}},
+        ],
+    ),
     "utd4-1court-sigma-decay": {
         "env_kwargs": {"n_courts": 1},
         "callback": [

@@ -42,12 +42,14 @@ CHECKPOINT_EVERY = 20_000  # model timesteps between checkpoints
 
 
 def algorithms() -> dict[str, type]:
+    """``--algo`` names: SB3's DDPG and TD3, the project's MADDPG, sb3-contrib's CrossQ and TQC."""
+    from sb3_contrib import TQC, CrossQ
     from stable_baselines3 import DDPG, TD3
 
     import sb3_tennis.policies  # noqa: F401  (registers the CoursePolicy alias)
     from sb3_tennis.maddpg import MADDPG
 
-    return {"ddpg": DDPG, "td3": TD3, "maddpg": MADDPG}
+    return {"ddpg": DDPG, "td3": TD3, "maddpg": MADDPG, "crossq": CrossQ, "tqc": TQC}
 
 
 def zoo_config_path(algo: str) -> Path:
@@ -398,7 +400,9 @@ def main(argv: list[str] | None = None) -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--view", default=DEFAULT_VIEW, help=f"one of {list(VIEWS)} (default {DEFAULT_VIEW})")
-    parser.add_argument("--algo", default=DEFAULT_ALGO, help=f"ddpg, td3 or maddpg (default {DEFAULT_ALGO})")
+    parser.add_argument(
+        "--algo", default=DEFAULT_ALGO, help=f"ddpg, td3, maddpg, crossq or tqc (default {DEFAULT_ALGO})"
+    )
     parser.add_argument("--obs", default="local", help="local (24 floats per racket) or full (48)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(

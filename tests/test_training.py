@@ -61,6 +61,18 @@ def test_learn_save_load_round_trip(tmp_path, algo, view, obs):
     assert loaded.num_timesteps > model.num_timesteps
 
 
+@pytest.mark.parametrize("algo", ["crossq", "tqc"])
+def test_sb3_contrib_algorithms_train_on_the_shared_view_from_their_entry(tmp_path, algo):
+    entry = read_entry(zoo_config_path(algo), ENV_IDS["shared"])[1]
+    tiny = {"n_timesteps": 300, "env_kwargs": {"n_courts": 2}, "learning_starts": 50, "batch_size": 32}
+    config = tmp_path / "c.yml"
+    config.write_text(yaml.safe_dump({"tiny": {**entry, **tiny, "buffer_size": 1000}}))
+    summary = train(Setup("shared", algo, config=f"{config}:tiny"), tmp_path / "run", progress_bar=False)
+    assert summary["timesteps"] >= 300 and summary["gradient_steps"] > 0
+    loaded = algorithms()[algo].load(tmp_path / "run" / "model.zip", device="cpu")
+    assert type(loaded).__name__ == {"crossq": "CrossQ", "tqc": "TQC"}[algo]
+
+
 def test_selfplay_opponent_stays_frozen_and_pool_grows_on_schedule():
     env = make_vec_env(TennisSelfPlayEnv, n_envs=1, seed=0)
     model = TD3("MlpPolicy", env, seed=0, **TINY)
@@ -160,7 +172,7 @@ def test_resolve_rejects_unknown_keys_and_reads_schedules():
     assert np.allclose(hp.algo_kwargs["action_noise"]._sigma, 0.3)
 
 
-@pytest.mark.parametrize("algo", ["ddpg", "td3", "maddpg"])
+@pytest.mark.parametrize("algo", ["ddpg", "td3", "maddpg", "crossq", "tqc"])
 def test_every_zoo_entry_resolves(algo):
     entries = yaml.safe_load(zoo_config_path(algo).read_text())
     if algo != "maddpg":

@@ -1,0 +1,62 @@
+# TQC (sb3-contrib; Kuznetsov et al. 2020: truncated quantile critics on top of SAC) on the Tennis
+# views, in rl-baselines3-zoo's schema (entries keyed by env id). A stochastic policy: it explores by
+# its own entropy, so no action noise. Read by `python -m sb3_tennis.train --algo tqc` and by rl_zoo3
+# itself (--conf-file zoo_configs/tqc.yml).
+
+sb3_tennis/TennisShared-v0:
+  n_timesteps: !!float 2e6
+  env_kwargs: {n_courts: 8}
+  gradient_steps: 4
+  policy: MlpPolicy
+  learning_rate: !!float 7.3e-4
+  buffer_size: 200000
+  batch_size: 256
+  gamma: 0.99
+  train_freq: 1
+  learning_starts: 1000
+  policy_kwargs: "dict(net_arch=[256, 256], n_critics=2, n_quantiles=25)"
+  top_quantiles_to_drop_per_net: 2
+
+sb3_tennis/TennisSelfPlay-v0:
+  n_timesteps: !!float 2e6
+  n_envs: 8
+  gradient_steps: 4
+  policy: MlpPolicy
+  learning_rate: !!float 7.3e-4
+  buffer_size: 200000
+  batch_size: 256
+  gamma: 0.99
+  train_freq: 1
+  learning_starts: 1000
+  policy_kwargs: "dict(net_arch=[256, 256], n_critics=2, n_quantiles=25)"
+  top_quantiles_to_drop_per_net: 2
+  callback:
+    - sb3_tennis.wrappers.selfplay.SelfPlayCallback: {every: 10000}
+
+sb3_tennis/TennisIndependent-v0:
+  n_timesteps: !!float 2e6
+  n_envs: 4
+  gradient_steps: 2
+  policy: MlpPolicy
+  learning_rate: !!float 7.3e-4
+  buffer_size: 200000
+  batch_size: 256
+  gamma: 0.99
+  train_freq: 1
+  learning_starts: 1000
+  policy_kwargs: "dict(net_arch=[256, 256], n_critics=2, n_quantiles=25)"
+  top_quantiles_to_drop_per_net: 2
+
+sb3_tennis/TennisJoint-v0:
+  n_timesteps: !!float 2e6
+  n_envs: 8
+  gradient_steps: 4
+  policy: MlpPolicy
+  learning_rate: !!float 7.3e-4
+  buffer_size: 200000
+  batch_size: 256
+  gamma: 0.99
+  train_freq: 1
+  learning_starts: 1000
+  policy_kwargs: "dict(net_arch=[256, 256], n_critics=2, n_quantiles=25)"
+  top_quantiles_to_drop_per_net: 2
