@@ -2,7 +2,7 @@
 
     python benchmarks/levers.py --list
     python benchmarks/levers.py utd4-1court --seed 0          # one variant, one seed
-    python benchmarks/levers.py --report                      # the table of every run so far
+    python benchmarks/levers.py --report                      # the ablation table of every run so far
 
 A variant is the base entry (``zoo_configs/ddpg.yml``, the shared view's) with some keys replaced
 (``VARIANTS``; ``view``, ``algo`` and ``obs`` pick the setup, default shared, ddpg and local, and
@@ -28,7 +28,13 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run as a script: benchmarks/ is then not importable by itself
     sys.path.insert(0, str(ROOT))
 
-from benchmarks.compare_setups import SEED_REPORT_EPISODES, RunCap  # noqa: E402
+from benchmarks.compare_setups import (  # noqa: E402
+    SEED_REPORT_EPISODES,
+    RunCap,
+    _median_with_unsolved,
+    _num,
+    read_csv,
+)
 from sb3_tennis.config import read_entry  # noqa: E402
 from sb3_tennis.train import Setup, train, zoo_config_path  # noqa: E402
 
@@ -167,6 +173,36 @@ def run_variant(name: str, seed: int, out: Path, cap_episodes: int, cap_seconds:
     return row
 
 
+def table(rows: list[dict[str, str]]) -> str:
+    """The ablation table: per variant, the seeds solved and the medians to solve over every seed
+    run (an unsolved seed counts as never solving, so a median is "unsolved" unless half solved)."""
+    header = (
+        "| variant | what it changes | solved | episodes | court steps | gradient steps | wall-clock |\n"
+        "|---|---|---:|---:|---:|---:|---:|\n"
+    )
+    lines = []
+    for name in dict.fromkeys(r["variant"] for r in rows):
+        runs = [r for r in rows if r["variant"] == name]
+        solved = [bool(r["solved_at"]) for r in runs]
+
+        def median(key: str, runs=runs, solved=solved) -> float | None:
+            return _median_with_unsolved([float(r[key]) if ok else None for r, ok in zip(runs, solved)])
+
+        changes = {k: v for k, v in VARIANTS.get(name, {}).items() if k != "entry"}
+        wall = median("wall_clock")
+        cells = [
+            name,
+            ", ".join(f"{k}: {v}" for k, v in changes.items()).replace("|", "/") or "-",
+            f"{sum(solved)}/{len(runs)}",
+            _num(_median_with_unsolved([int(r["solved_at"]) if r["solved_at"] else None for r in runs])),
+            _num(median("env_steps")),
+            _num(median("gradient_steps")),
+            "unsolved" if wall is None else f"{wall / 60:.1f} min",
+        ]
+        lines.append("| " + " | ".join(cells) + " |\n")
+    return header + "".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -184,7 +220,7 @@ def main(argv: list[str] | None = None) -> None:
             print(f"{name:26} {overrides}")
         return
     if args.report:
-        print(Path(args.out, "levers.csv").read_text())
+        print(table(read_csv(Path(args.out, "levers.csv"))), end="")
         return
     try:
         done = done_runs(args.out)

@@ -14,7 +14,7 @@ def test_a_variant_trains_the_base_entry_with_its_overrides(tmp_path, monkeypatc
     def fake_train(setup, **kwargs):
         calls.append((setup, kwargs))
         return {"solved_at": 321, "episodes": 421, "env_steps": 9000, "timesteps": 18000,
-                "wall_clock": 12.5, "best_mean": 0.61}  # fmt: skip
+                "gradient_steps": 36000, "wall_clock": 12.5, "best_mean": 0.61}  # fmt: skip
 
     monkeypatch.setattr(levers, "train", fake_train)
     row = levers.run_variant("full-2courts", 3, tmp_path, cap_episodes=50, cap_seconds=7)
@@ -35,3 +35,43 @@ def test_a_variant_trains_the_base_entry_with_its_overrides(tmp_path, monkeypatc
 def test_an_unknown_variant_is_refused_with_the_known_ones(tmp_path):
     with pytest.raises(ValueError, match=r"unknown variant 'fast'.*'base'"):
         levers.run_variant("fast", 0, tmp_path, 10, 10)
+
+
+def test_course_variants_start_from_the_course_entry(tmp_path, monkeypatch):
+    calls = []
+    monkeypatch.setattr(levers, "train", lambda setup, **kw: calls.append(setup) or {})
+    levers.run_variant("course-td3-no-delay", 0, tmp_path, 10, 10)
+    (setup,) = calls
+    assert (setup.view, setup.algo) == ("shared", "td3")
+    file, name = setup.config.rsplit(":", 1)
+    written = yaml.safe_load(open(file))[name]
+    assert written == {**levers.base_entry(entry="course"), "policy_delay": 1}
+    assert written["policy"] == "CoursePolicy"
+
+
+def test_a_rerun_skips_the_runs_already_recorded(tmp_path, monkeypatch, capsys):
+    seeds = []
+    monkeypatch.setattr(levers, "train", lambda setup, **kw: seeds.append(setup.seed) or {"solved_at": 5})
+    levers.main(["course", "--seed", "0", "1", "--out", str(tmp_path)])
+    levers.main(["course", "--seed", "0", "1", "2", "--out", str(tmp_path)])
+    assert seeds == [0, 1, 2]
+    assert "course seed 1: in" in capsys.readouterr().out
+
+
+def test_the_ablation_table_counts_an_unsolved_seed_as_never_solving():
+    def row(variant, seed, solved_at, steps, wall):
+        counts = {"env_steps": str(steps), "gradient_steps": str(4 * steps), "wall_clock": str(wall)}
+        return {"variant": variant, "seed": str(seed), "solved_at": str(solved_at or ""), **counts}
+
+    rows = [
+        row("course", 0, 600, 30_000, 600),
+        row("course", 1, None, 90_000, 1800),
+        row("course", 2, 500, 20_000, 300),
+    ]
+    rows += [row("course-utd8", 0, 400, 15_000, 900), row("course-utd8", 1, None, 50_000, 1800)]
+    rows += [row("course-utd8", 2, None, 50_000, 1800)]
+    lines = levers.table(rows).splitlines()
+    assert lines[2] == "| course | - | 2/3 | 600 | 30,000 | 120,000 | 10.0 min |"
+    assert lines[3] == (
+        "| course-utd8 | gradient_steps: 8 | 1/3 | unsolved | unsolved | unsolved | unsolved |"
+    )
