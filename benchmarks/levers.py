@@ -51,6 +51,12 @@ def noise(**kwargs: Any) -> list[dict[str, Any]]:
     return [{"sb3_tennis.callbacks.ActionNoiseCallback": kwargs}]
 
 
+def per_episode(updates: int, max_per_step: int = 32) -> dict[str, Any]:
+    return {
+        "sb3_tennis.callbacks.UpdatesPerEpisodeCallback": {"updates": updates, "max_per_step": max_per_step}
+    }
+
+
 def course(**overrides: Any) -> dict[str, Any]:
     """A variant of the course-style baseline (``zoo_configs/ddpg.yml:course``, shared view)."""
     return {"entry": "course", **overrides}
@@ -107,6 +113,12 @@ VARIANTS: dict[str, dict[str, Any]] = {
             *noise(**COURSE_NOISE),
             {"sb3_tennis.callbacks.GradientStepsCallback": {"schedule": {0: 16, 10_000: 4}}},
         ],
+    ),
+    # a fixed number of updates per episode: many per step while episodes are short, few in rallies
+    "course-episode200": course(callback=[*noise(**COURSE_NOISE), per_episode(200)]),
+    "course-layernorm-episode200": course(
+        callback=[*noise(**COURSE_NOISE), per_episode(200)],
+        policy_kwargs="dict(net_arch=[128, 128], norm='layer')",
     ),
     "utd4-1court-sigma-decay": {
         "env_kwargs": {"n_courts": 1},

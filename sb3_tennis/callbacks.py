@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -231,4 +232,42 @@ class GradientStepsCallback(BaseCallback):
 
     def _on_step(self) -> bool:
         self.model.gradient_steps = self.gradient_steps_at(self.num_timesteps)
+        return True
+
+
+class UpdatesPerEpisodeCallback(BaseCallback):
+    """A budget of gradient steps per episode rather than per env step: ``gradient_steps`` follows
+    ``updates / L``, ``L`` the mean length (env steps) of the last ``window`` episodes, between 1
+    and ``max_per_step``. Short early episodes get many updates per step, long rallies few, which
+    SB3's own ``train_freq: [1, episode]`` cannot do on a VecEnv of several rows.
+
+    :param updates: gradient steps per episode.
+    :param max_per_step: the most gradient steps per env step (also used before any episode ends).
+    :param window: episodes in the mean length.
+    """
+
+    def __init__(self, updates: int, max_per_step: int = 32, window: int = 10, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        if updates < 1 or max_per_step < 1 or window < 1:
+            raise ValueError(
+                f"updates={updates}, max_per_step={max_per_step}, window={window}: expected integers >= 1"
+            )
+        self.updates, self.max_per_step = updates, max_per_step
+        self.lengths: deque[int] = deque(maxlen=window)
+
+    def gradient_steps(self) -> int:
+        if not self.lengths:
+            return self.max_per_step
+        return int(
+            min(self.max_per_step, max(1, round(self.updates * len(self.lengths) / sum(self.lengths))))
+        )
+
+    def _on_training_start(self) -> None:
+        self.model.gradient_steps = self.gradient_steps()
+
+    def _on_step(self) -> bool:
+        for info in self.locals.get("infos", ()):
+            if "episode_length" in info:
+                self.lengths.append(info["episode_length"])
+        self.model.gradient_steps = self.gradient_steps()
         return True
