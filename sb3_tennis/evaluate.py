@@ -2,6 +2,7 @@
 
     python -m sb3_tennis.evaluate runs/selfplay-ddpg-local-seed0
     python -m sb3_tennis.evaluate runs/selfplay-ddpg-local-seed0/model.zip --video match.gif
+    python -m sb3_tennis.evaluate pretrained:maddpg            # a policy shipped in the package
 
 The policies act deterministically. The episodes are played on a batch of courts at once (court i
 seeded with ``seed + i``), so 100 full-length episodes take seconds.
@@ -18,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from sb3_tennis import pretrained
 from sb3_tennis.core import TennisCourts
 from sb3_tennis.score import episode_score
 from sb3_tennis.tennis import AGENTS
@@ -25,6 +27,7 @@ from sb3_tennis.wrappers.common import agent_observations
 
 # Observations (N, 2, 24) of N courts -> actions (N, 2, 2).
 CourtPolicy = Callable[[np.ndarray], np.ndarray]
+EPISODES, SEED = 100, 12345  # the command's defaults: the solve rule's 100 episodes, a seed no run trains on
 
 
 def racket_policy(policies: list, obs_mode: str) -> CourtPolicy:
@@ -46,11 +49,12 @@ def joint_policy(policy) -> CourtPolicy:
 
 
 def load_court_policy(path: str | Path) -> CourtPolicy:
-    """A run folder (its run.yml says the view) or a single model .zip (the view is read from its
-    spaces: a 4-d action is the joint view, a 2-d one a model shared by both rackets)."""
+    """A run folder (its run.yml says the view), a single model .zip (the view is read from its
+    spaces: a 4-d action is the joint view, a 2-d one a model shared by both rackets) or
+    ``pretrained:NAME`` (:mod:`sb3_tennis.pretrained`)."""
     from sb3_tennis.wrappers import FrozenPolicy
 
-    path = Path(path)
+    path = Path(pretrained.resolve(path))
     if path.is_dir():
         if not (path / "run.yml").is_file():
             raise ValueError(f"{str(path)!r} holds no run (no run.yml)")
@@ -102,9 +106,9 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("path", help="a run folder or a model .zip")
-    parser.add_argument("--episodes", type=int, default=100)
-    parser.add_argument("--seed", type=int, default=12345, help="first court's seed (default 12345)")
+    parser.add_argument("path", help="a run folder, a model .zip or pretrained:NAME")
+    parser.add_argument("--episodes", type=int, default=EPISODES)
+    parser.add_argument("--seed", type=int, default=SEED, help=f"first court's seed (default {SEED})")
     parser.add_argument("--video", default=None, help="also write a GIF of a match (one episode)")
     parser.add_argument("--video-steps", type=int, default=None, help="cut the video after this many steps")
     args = parser.parse_args(argv)

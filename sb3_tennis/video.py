@@ -2,18 +2,21 @@
 
 python -m sb3_tennis.video --out match.gif                      # two random rackets
 python -m sb3_tennis.video --out match.gif --policy mymod:act   # act(obs_dict) -> action_dict
+python -m sb3_tennis.video --out match.gif --policy pretrained:selfplay-ddpg   # a shipped policy
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
 
+from sb3_tennis import pretrained
 from sb3_tennis.score import episode_score
 from sb3_tennis.tennis import AGENTS, TennisParallelEnv
 
@@ -27,12 +30,19 @@ def random_policy(seed: int | None = None) -> Policy:
 
 
 def load_policy(spec: str, seed: int | None = None) -> Policy:
-    """``"random"`` or ``"package.module:callable"`` (called with the observation dict)."""
+    """``"random"``, ``"pretrained:NAME"`` (:mod:`sb3_tennis.pretrained`) or
+    ``"package.module:callable"`` (called with the observation dict)."""
     if spec == "random":
         return random_policy(seed)
+    if spec.startswith(pretrained.PREFIX):
+        from sb3_tennis.evaluate import dict_policy, load_court_policy
+
+        return dict_policy(load_court_policy(spec))
     module, sep, attr = spec.partition(":")
     if not sep or not module or not attr:
-        raise ValueError(f"policy {spec!r} is neither 'random' nor of the form 'module:callable'")
+        raise ValueError(
+            f"policy {spec!r} is neither 'random', 'pretrained:NAME' nor of the form 'module:callable'"
+        )
     policy = getattr(importlib.import_module(module), attr)
     if not callable(policy):
         raise ValueError(f"policy {spec!r} is not callable")
@@ -78,14 +88,17 @@ def record_match(
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     parser.add_argument("--out", default="match.gif", help="GIF to write (default: match.gif)")
-    parser.add_argument("--policy", default="random", help="'random' or 'module:callable'")
+    parser.add_argument("--policy", default="random", help="'random', 'pretrained:NAME' or 'module:callable'")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--episodes", type=int, default=1)
     parser.add_argument("--fps", type=int, default=20)
     parser.add_argument("--max-steps", type=int, default=None, help="cut each episode after this many steps")
     args = parser.parse_args(argv)
-    policy = load_policy(args.policy, args.seed)
-    scores = record_match(args.out, policy, args.seed, args.episodes, args.fps, max_steps=args.max_steps)
+    try:
+        policy = load_policy(args.policy, args.seed)
+        scores = record_match(args.out, policy, args.seed, args.episodes, args.fps, max_steps=args.max_steps)
+    except ValueError as e:
+        sys.exit(f"error: {e}")
     print(f"wrote {args.out}: {len(scores)} episode(s), scores {[round(s, 2) for s in scores]}")
 
 

@@ -12,6 +12,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_tennis import pretrained
 from sb3_tennis.tennis import AGENTS
 from sb3_tennis.wrappers.common import agent_observations, obs_size
 from sb3_tennis.wrappers.court_env import CourtEnv
@@ -95,9 +96,11 @@ class OpponentPool:
 
 
 def as_opponent(opponent: Any, obs_dim: int) -> Opponent:
-    """An SB3 model, a saved model's path, or a callable, checked against the view's spaces."""
+    """An SB3 model, a saved model's path, ``"pretrained:NAME"`` (:mod:`sb3_tennis.pretrained`) or
+    a callable, checked against the view's spaces."""
+    name = f"{str(opponent)!r} " if isinstance(opponent, (str, Path)) else ""
     if isinstance(opponent, (str, Path)):
-        opponent = FrozenPolicy.load(opponent)
+        opponent = FrozenPolicy.load(pretrained.resolve(opponent))
     elif hasattr(opponent, "policy") and hasattr(opponent, "predict"):  # an SB3 model
         opponent = FrozenPolicy.from_model(opponent)
     if not callable(opponent):
@@ -107,9 +110,9 @@ def as_opponent(opponent: Any, obs_dim: int) -> Opponent:
         getattr(opponent, "action_space", None),
     )
     if obs_space is not None and obs_space.shape != (obs_dim,):
-        raise ValueError(f"opponent observes shape {obs_space.shape}, but this view gives ({obs_dim},)")
+        raise ValueError(f"opponent {name}observes shape {obs_space.shape}, but this view gives ({obs_dim},)")
     if act_space is not None and act_space.shape != (2,):
-        raise ValueError(f"opponent acts with shape {act_space.shape}, but a racket takes (2,)")
+        raise ValueError(f"opponent {name}acts with shape {act_space.shape}, but a racket takes (2,)")
     return opponent
 
 
@@ -122,7 +125,8 @@ class TennisSelfPlayEnv(CourtEnv):
       default: one model learns to play both sides), ``"random"``, or a fixed ``"player_0"`` /
       ``"player_1"``. ``info["side"]`` names it.
     - The opponent, drawn from the pool once per episode (:class:`OpponentPool`): an SB3 model,
-      a saved model's path or any callable ``obs -> action`` given as ``opponent`` goes in first;
+      a saved model's path, ``"pretrained:NAME"`` (a policy shipped in the package) or any callable
+      ``obs -> action`` given as ``opponent`` goes in first;
       :class:`SelfPlayCallback` adds snapshots of the learner. With an empty pool the opponent is a
       uniformly random racket (so ``gym.make`` and rl_zoo3 can create this env with no arguments).
     - On the last step ``info`` holds the episode's Tennis score (max over both rackets).
