@@ -37,3 +37,26 @@ def env():
     e = TennisParallelEnv()
     e.reset(seed=0)
     return e
+
+
+@pytest.fixture(scope="session")
+def tiny_runs(tmp_path_factory):
+    """Run folders of ``python -m sb3_tennis.train``, 300 timesteps with 16-unit networks each: a
+    self-play DDPG, a MADDPG, an independent DDPG and a joint-view TD3 (one 48-in/4-out network)."""
+    import yaml
+
+    from sb3_tennis.train import Setup, train
+
+    root = tmp_path_factory.mktemp("runs")
+    entry = dict(learning_starts=50, batch_size=32, buffer_size=5000, policy_kwargs="dict(net_arch=[16])")
+    (root / "tiny.yml").write_text(yaml.safe_dump({"tiny": entry}))
+    setups = {
+        "selfplay": Setup(view="selfplay"),
+        "maddpg": Setup(view="joint", algo="maddpg"),
+        "independent": Setup(view="independent", phase_steps=100),
+        "joint": Setup(view="joint", algo="td3"),
+    }
+    for name, setup in setups.items():
+        setup.config, setup.total_timesteps = f"{root / 'tiny.yml'}:tiny", 300
+        train(setup, root / name, progress_bar=False, verbose=0)
+    return {name: root / name for name in setups}
