@@ -12,6 +12,7 @@ import yaml
 from PIL import Image
 from stable_baselines3 import DDPG
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.td3.policies import TD3Policy
 
 from sb3_tennis import MADDPG, evaluate, pretrained, video
 from sb3_tennis.evaluate import EPISODES, SEED, dict_policy, load_court_policy
@@ -105,6 +106,24 @@ def test_pretrained_names_are_taken_wherever_a_policy_is(package, tiny_runs, tmp
         assert np.array_equal(opponent(obs[:, 0]), racket(obs[:, 0]))
     with pytest.raises(ValueError, match=r"opponent 'pretrained:md' observes shape \(48,\)"):
         TennisSelfPlayEnv(opponent="pretrained:md")  # a joint-view policy drives both rackets
+
+
+class SmallPolicy(TD3Policy):
+    """A policy class of a project's own, as SB3 pickles it by reference into a saved model."""
+
+
+def test_a_model_with_its_own_policy_class_exports_and_loads(tiny_runs, tmp_path, monkeypatch):
+    run = tmp_path / "run"
+    run.mkdir()
+    shutil.copy(tiny_runs["selfplay"] / "run.yml", run)
+    model = DDPG(SmallPolicy, make_vec_env(TennisSelfPlayEnv, n_envs=1), policy_kwargs=dict(net_arch=[8]))
+    model.save(run / "model.zip")
+    monkeypatch.setenv(pretrained.DIR_ENV, str(tmp_path / "pkg"))
+    pretrained.export(run, "own")
+    loaded = pretrained.load("own")
+    assert type(loaded.policy) is SmallPolicy and loaded.policy.net_arch == [8]
+    obs = court_obs()
+    assert np.array_equal(load_court_policy("pretrained:own")(obs), load_court_policy(run)(obs))
 
 
 def test_unknown_names_are_refused_with_the_known_ones(package, tmp_path):
