@@ -8,7 +8,12 @@ from stable_baselines3 import DDPG, TD3
 from stable_baselines3.common.noise import VectorizedActionNoise
 from torch import nn
 
-from sb3_tennis.callbacks import ActionNoiseCallback, CourseOUActionNoise, GradientStepsCallback
+from sb3_tennis.callbacks import (
+    ActionNoiseCallback,
+    CourseOUActionNoise,
+    GradientStepsCallback,
+    UpdatesPerEpisodeCallback,
+)
 from sb3_tennis.config import read_entry, resolve
 from sb3_tennis.policies import CoursePolicy
 from sb3_tennis.train import algorithms, zoo_config_path
@@ -162,3 +167,19 @@ def test_gradient_steps_schedule_sets_the_updates_per_step():
     for bad in ({10: 2}, {0: 0}, {}):
         with pytest.raises(ValueError, match="schedule="):
             GradientStepsCallback(bad)
+
+
+def test_updates_per_episode_follow_the_mean_episode_length():
+    cb = UpdatesPerEpisodeCallback(200, max_per_step=32, window=2)
+    assert cb.gradient_steps() == 32  # before any episode: the most per step
+    cb.lengths.extend([10, 30])
+    assert cb.gradient_steps() == 10  # 200 updates over episodes of 20 steps
+    cb.lengths.extend([1000, 1000])
+    assert cb.gradient_steps() == 1  # rallies: at least 1 per step
+    env = shared_env(1)
+    model = DDPG("MlpPolicy", env, policy_kwargs=dict(net_arch=[16]), **TINY)
+    cb = UpdatesPerEpisodeCallback(60, max_per_step=8, window=3)
+    model.learn(300, callback=cb)
+    assert len(cb.lengths) == 3 and model.gradient_steps == min(8, max(1, round(60 * 3 / sum(cb.lengths))))
+    with pytest.raises(ValueError, match="updates=0"):
+        UpdatesPerEpisodeCallback(0)
