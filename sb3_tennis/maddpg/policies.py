@@ -4,6 +4,11 @@ Every group of same-shaped networks (the agents' actors, the critics of every ag
 twin) is one :class:`BatchedMLP`: stacked weights and one batched matmul per layer, instead of a
 Python loop over networks. That is what keeps a gradient step for both agents about as cheap as one
 TD3 step (``benchmarks/maddpg_speed.py``).
+
+``norm`` and ``course`` give them the networks of the Udacity course's agents, as
+:class:`sb3_tennis.policies.CoursePolicy` does for DDPG and TD3: a normalisation layer after the
+first hidden layer, the course's initialisation, and critics that take the joint action at their
+second layer. Each member keeps its own normalisation statistics and affine parameters.
 """
 
 from __future__ import annotations
@@ -17,6 +22,9 @@ from stable_baselines3.common.policies import BaseModel, BasePolicy
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.td3.policies import TD3Policy
 from torch import nn
+from torch.nn import functional as F
+
+from sb3_tennis.policies import OUTPUT_INIT, check_arch, check_norm
 
 AgentSplit = dict[str, list[list[int]]]  # {"observations": [[start, stop], ...], "actions": [...]}
 
@@ -54,10 +62,56 @@ def check_split(split: Any, obs_dim: int, act_dim: int) -> AgentSplit:
     return {"observations": obs, "actions": act}
 
 
+class MemberBatchNorm(nn.BatchNorm1d):
+    """BatchNorm with every member's own statistics and affine parameters: ``(k, batch, d)`` is
+    normalised as ``(batch, k * d)`` with the first ``k`` members' share of one
+    ``BatchNorm1d(members * d)``."""
+
+    def __init__(self, members: int, dim: int) -> None:
+        super().__init__(members * dim)
+        self.members = members
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        k, batch, d = x.shape
+        stats = [self.running_mean, self.running_var, self.weight, self.bias]
+        if k < self.members:  # views: F.batch_norm updates these members' running statistics in place
+            stats = [t[: k * d] for t in stats]
+        if self.training:
+            self.num_batches_tracked.add_(1)
+        flat = x.transpose(0, 1).reshape(batch, k * d)
+        y = F.batch_norm(flat, *stats, self.training, self.momentum, self.eps)
+        return y.reshape(batch, k, d).transpose(0, 1)
+
+
+class MemberLayerNorm(nn.Module):
+    """LayerNorm with every member's own affine parameters, on ``(k, batch, d)``."""
+
+    def __init__(self, members: int, dim: int) -> None:
+        super().__init__()
+        self.weight = nn.Parameter(th.ones(members, 1, dim))
+        self.bias = nn.Parameter(th.zeros(members, 1, dim))
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        k = x.shape[0]
+        w, b = (self.weight, self.bias) if k == self.weight.shape[0] else (self.weight[:k], self.bias[:k])
+        return th.addcmul(b, F.layer_norm(x, x.shape[-1:]), w)
+
+
+MEMBER_NORMS = {"batch": MemberBatchNorm, "layer": MemberLayerNorm}
+
+
 class BatchedMLP(nn.Module):
     """``members`` MLPs of the same shape evaluated together: input ``(members, batch, in)``
-    (or ``(batch, in)``, shared by all members) -> ``(members, batch, out)``. Each member is
-    initialised like ``nn.Linear``."""
+    (or ``(batch, in)``, shared by all members) -> ``(members, batch, out)``.
+
+    :param norm: ``"batch"``, ``"layer"`` or None: a normalisation after the first layer, before
+        its activation, with each member's own statistics and affine parameters.
+    :param course_init: the course's initialisation (hidden weights uniform in
+        ``±1 / sqrt(out)``, output weights in ``±3e-3``); otherwise each member is initialised
+        like ``nn.Linear``. Biases are ``nn.Linear``'s either way.
+    :param extra_dim: the size of an extra input (``forward``'s ``extra``) joined to the first
+        layer's output, as the second layer's input.
+    """
 
     def __init__(
         self,
@@ -67,21 +121,35 @@ class BatchedMLP(nn.Module):
         out_dim: int,
         activation_fn: type[nn.Module] = nn.ReLU,
         squash: bool = False,
+        norm: str | None = None,
+        course_init: bool = False,
+        extra_dim: int = 0,
     ) -> None:
         super().__init__()
+        check_norm(norm)
+        if (norm or extra_dim) and not hidden:
+            raise ValueError(f"norm={norm!r} and extra_dim={extra_dim} need at least one hidden layer")
         dims = [in_dim, *hidden, out_dim]
+        fan_ins = dims[:-1]
+        if extra_dim:
+            fan_ins[1] += extra_dim
         self.members = members
         self.weights = nn.ParameterList()
         self.biases = nn.ParameterList()
-        for d_in, d_out in zip(dims[:-1], dims[1:]):
+        for i, (d_in, d_out) in enumerate(zip(fan_ins, dims[1:])):
             bound = 1 / math.sqrt(d_in)
-            self.weights.append(nn.Parameter(th.empty(members, d_in, d_out).uniform_(-bound, bound)))
+            w_bound = bound
+            if course_init:  # the course's hidden_init reads weight.size(0): nn.Linear's output size
+                w_bound = OUTPUT_INIT if i == len(fan_ins) - 1 else 1 / math.sqrt(d_out)
+            self.weights.append(nn.Parameter(th.empty(members, d_in, d_out).uniform_(-w_bound, w_bound)))
             self.biases.append(nn.Parameter(th.empty(members, 1, d_out).uniform_(-bound, bound)))
+        self.norm = MEMBER_NORMS[norm](members, dims[1]) if norm else None
         self.activation = activation_fn()
         self.squash = squash
 
-    def forward(self, x: th.Tensor, members: int | None = None) -> th.Tensor:
-        """``members``: evaluate only the first ``members`` networks."""
+    def forward(self, x: th.Tensor, extra: th.Tensor | None = None, members: int | None = None) -> th.Tensor:
+        """``extra``: ``(batch, extra_dim)`` or ``(members, batch, extra_dim)``, joined after the
+        first layer; ``members``: evaluate only the first ``members`` networks."""
         k = members or self.members
         if x.dim() == 2:
             x = x.unsqueeze(0).expand(k, -1, -1)
@@ -90,15 +158,21 @@ class BatchedMLP(nn.Module):
             if k < self.members:  # a slice costs a copy in the backward pass: only when needed
                 w, b = w[:k], b[:k]
             x = th.baddbmm(b, x, w)
+            if i == 0 and self.norm is not None:
+                x = self.norm(x)
             if i < last:
                 x = self.activation(x)
+            if i == 0 and extra is not None:
+                x = th.cat([x, extra.expand(k, *extra.shape[-2:])], dim=2)
         return th.tanh(x) if self.squash else x
 
 
 class DecentralizedActor(BasePolicy):
     """One deterministic actor per agent: actor i sees only its observation slice and outputs its
     action slice. With ``share_actor`` one set of weights serves every agent (their observations
-    and actions must have the same sizes, as the rackets' mirrored frames do)."""
+    and actions must have the same sizes, as the rackets' mirrored frames do); its BatchNorm, if
+    any, then takes its statistics over every agent's rows. ``norm`` and ``course``: as for
+    :class:`MADDPGPolicy`."""
 
     def __init__(
         self,
@@ -108,10 +182,13 @@ class DecentralizedActor(BasePolicy):
         net_arch: list[int],
         activation_fn: type[nn.Module] = nn.ReLU,
         share_actor: bool = False,
+        norm: str | None = None,
+        course: bool = False,
         **kwargs: Any,
     ) -> None:
         super().__init__(observation_space, action_space, squash_output=True, **kwargs)
         self.agent_split, self.share_actor = agent_split, share_actor
+        self.norm, self.course = check_norm(norm), course
         self.net_arch, self.activation_fn = net_arch, activation_fn
         obs_sizes = {hi - lo for lo, hi in agent_split["observations"]}
         act_sizes = {hi - lo for lo, hi in agent_split["actions"]}
@@ -123,7 +200,16 @@ class DecentralizedActor(BasePolicy):
         index = th.tensor([list(range(lo, hi)) for lo, hi in agent_split["observations"]])
         self.register_buffer("obs_index", index, persistent=False)
         members = 1 if share_actor else self.n_agents
-        self.mu = BatchedMLP(members, obs_sizes.pop(), net_arch, act_sizes.pop(), activation_fn, squash=True)
+        self.mu = BatchedMLP(
+            members,
+            obs_sizes.pop(),
+            net_arch,
+            act_sizes.pop(),
+            activation_fn,
+            squash=True,
+            norm=norm,
+            course_init=course,
+        )
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -132,6 +218,8 @@ class DecentralizedActor(BasePolicy):
             net_arch=self.net_arch,
             activation_fn=self.activation_fn,
             share_actor=self.share_actor,
+            norm=self.norm,
+            course=self.course,
         )
         return data
 
@@ -156,7 +244,9 @@ class CentralizedCritics(BaseModel):
     """Critics that see every observation and every action: ``n_critics`` twins for each of
     ``n_heads`` reward streams (1 for SB3's TD3/DDPG on the team reward, one per agent for
     MADDPG). ``forward`` returns a tuple of ``n_critics`` tensors of shape ``(batch, n_heads)``,
-    the shape SB3's TD3 expects when ``n_heads`` is 1."""
+    the shape SB3's TD3 expects when ``n_heads`` is 1. With ``course`` the joint observation alone
+    enters the first layer and the joint action joins at the second (the course's critic);
+    ``norm``: as for :class:`MADDPGPolicy`."""
 
     def __init__(
         self,
@@ -166,23 +256,41 @@ class CentralizedCritics(BaseModel):
         activation_fn: type[nn.Module] = nn.ReLU,
         n_critics: int = 2,
         n_heads: int = 1,
+        norm: str | None = None,
+        course: bool = False,
         **kwargs: Any,
     ) -> None:
         super().__init__(observation_space, action_space, **kwargs)
-        self.n_critics, self.n_heads = n_critics, n_heads
-        in_dim = observation_space.shape[0] + action_space.shape[0]
-        self.q = BatchedMLP(n_critics * n_heads, in_dim, net_arch, 1, activation_fn)
+        self.n_critics, self.n_heads, self.course = n_critics, n_heads, course
+        obs_dim, act_dim = observation_space.shape[0], action_space.shape[0]
+        members = n_critics * n_heads
+        if course:
+            net_arch = check_arch(net_arch, "critic")
+            self.q = BatchedMLP(
+                members, obs_dim, net_arch, 1, activation_fn, norm=norm, course_init=True, extra_dim=act_dim
+            )
+        else:
+            self.q = BatchedMLP(members, obs_dim + act_dim, net_arch, 1, activation_fn, norm=norm)
+
+    def q_members(self, obs: th.Tensor, actions: th.Tensor, members: int | None = None) -> th.Tensor:
+        """``(members, batch, 1)`` for actions ``(batch, act)``, or ``(members, batch, act)``
+        (one action batch per member)."""
+        obs = obs.float()
+        if self.course:
+            return self.q(obs, extra=actions, members=members)
+        if actions.dim() == 3:
+            obs = obs.unsqueeze(0).expand(actions.shape[0], -1, -1)
+        return self.q(th.cat([obs, actions], dim=-1), members=members)
 
     def all_q(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """``(n_critics, batch, n_heads)``: every twin of every head."""
-        q = self.q(th.cat([obs.float(), actions], dim=1))  # (critics * heads, batch, 1)
+        q = self.q_members(obs, actions)  # (critics * heads, batch, 1)
         return q.reshape(self.n_critics, self.n_heads, -1).transpose(1, 2)
 
     def first_q_per_head(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """``(batch, n_heads)`` from the first twin only, head i evaluated on its own action
         batch ``actions[i]`` (``actions``: ``(n_heads, batch, act)``; MADDPG's actor update)."""
-        x = th.cat([obs.float().unsqueeze(0).expand(actions.shape[0], -1, -1), actions], dim=2)
-        return self.q(x, members=self.n_heads).squeeze(-1).transpose(0, 1)
+        return self.q_members(obs, actions, members=self.n_heads).squeeze(-1).transpose(0, 1)
 
     def forward(self, obs: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, ...]:
         return tuple(self.all_q(obs, actions))
@@ -202,6 +310,14 @@ class MADDPGPolicy(TD3Policy):
         ``agent_split`` gives them; None splits both spaces equally between ``n_agents``.
     :param share_actor: one actor for every agent (through their mirrored frames).
     :param n_heads: reward streams of the critics (1: team reward; MADDPG sets one per agent).
+    :param norm: ``"batch"`` (BatchNorm), ``"layer"`` (LayerNorm) or None: a normalisation after
+        the first hidden layer of every actor and critic, each with its own statistics. With
+        BatchNorm the actors act on running statistics (SB3's ``predict`` sets eval mode) and the
+        target networks use the online networks' running statistics, copied at every target update.
+    :param course: the course's networks (as :class:`sb3_tennis.policies.CoursePolicy`): the
+        course's initialisation, and critics that take the joint action at their second layer
+        (they then need at least two hidden layers). ``course=True, norm="batch"`` is the course's
+        Tennis agent.
     """
 
     def __init__(
@@ -216,6 +332,8 @@ class MADDPGPolicy(TD3Policy):
         share_actor: bool = False,
         n_critics: int = 2,
         n_heads: int = 1,
+        norm: str | None = None,
+        course: bool = False,
         **kwargs: Any,
     ) -> None:
         obs_dim, act_dim = observation_space.shape[0], action_space.shape[0]
@@ -223,6 +341,7 @@ class MADDPGPolicy(TD3Policy):
             agent_split = equal_split(obs_dim, act_dim, n_agents)
         self.agent_split = check_split(agent_split, obs_dim, act_dim)
         self.share_actor, self.n_heads = share_actor, n_heads
+        self.norm, self.course = check_norm(norm), course
         super().__init__(
             observation_space,
             action_space,
@@ -241,6 +360,8 @@ class MADDPGPolicy(TD3Policy):
             self.actor_kwargs["net_arch"],
             self.activation_fn,
             self.share_actor,
+            self.norm,
+            self.course,
         ).to(self.device)
 
     def make_critic(self, features_extractor: Any = None) -> CentralizedCritics:
@@ -251,11 +372,19 @@ class MADDPGPolicy(TD3Policy):
             self.activation_fn,
             self.critic_kwargs["n_critics"],
             self.n_heads,
+            self.norm,
+            self.course,
         ).to(self.device)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(agent_split=self.agent_split, share_actor=self.share_actor, n_heads=self.n_heads)
+        data.update(
+            agent_split=self.agent_split,
+            share_actor=self.share_actor,
+            n_heads=self.n_heads,
+            norm=self.norm,
+            course=self.course,
+        )
         return data
 
 
