@@ -42,3 +42,27 @@ matd3:
   policy_kwargs: "dict(net_arch=[128, 128])"
   callback:
     - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: ornstein-uhlenbeck, sigma: 0.2, theta: 0.15, dt: 1.0}
+
+# The course-style MADDPG: the networks of the course's DDPG agents (128-128, BatchNorm after the
+# first hidden layer, the course's init) as decentralised actors, one shared by both rackets, and one
+# centralised critic per agent that takes the joint observation first and the joint action at its
+# second layer; one court, Adam 2e-4, batch 128, buffer 1e5, tau 1e-3, 4 updates per court step,
+# the course's noise (uniform increments) with sigma 0.1, theta 0.15: the course entry of ddpg.yml,
+# made multi-agent.
+# Train it with: python -m sb3_tennis.train --view joint --algo maddpg --config zoo_configs/maddpg.yml:course
+course:
+  n_timesteps: !!float 2e6
+  policy: MlpPolicy
+  n_envs: 1
+  learning_rate: !!float 2e-4
+  buffer_size: 100000
+  batch_size: 128
+  tau: 0.001
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 4
+  learning_starts: 64
+  share_actor: true
+  policy_kwargs: "dict(net_arch=[128, 128], course=True, norm='batch')"
+  callback:
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: course-ou, sigma: 0.1, theta: 0.15}
