@@ -14,7 +14,7 @@ def test_a_variant_trains_the_base_entry_with_its_overrides(tmp_path, monkeypatc
     def fake_train(setup, **kwargs):
         calls.append((setup, kwargs))
         return {"solved_at": 321, "episodes": 421, "env_steps": 9000, "timesteps": 18000,
-                "wall_clock": 12.5, "best_mean": 0.61}  # fmt: skip
+                "gradient_steps": 36000, "wall_clock": 12.5, "best_mean": 0.61}  # fmt: skip
 
     monkeypatch.setattr(levers, "train", fake_train)
     row = levers.run_variant("full-2courts", 3, tmp_path, cap_episodes=50, cap_seconds=7)
