@@ -36,8 +36,11 @@ def zoo_entries():
     ]
 
 
-def env_of(name):
-    return name if name in VIEW_OF else NAMED_ENTRY_ENV
+def env_of(algo, name):
+    """An entry keyed by name runs on the joint view, or on the shared view if it sets courts."""
+    if name in VIEW_OF:
+        return name
+    return ENV_IDS["shared"] if "n_courts" in entry_of(algo, name).get("env_kwargs", {}) else NAMED_ENTRY_ENV
 
 
 def conf_of(algo, name):
@@ -83,7 +86,7 @@ def check_model(path, algo, env_id, entry, timesteps=300):
 
 @pytest.mark.parametrize("algo, name", zoo_entries())
 def test_every_entry_trains_saves_and_replays_through_rl_zoo3(tmp_path, monkeypatch, capsys, algo, name):
-    env_id, entry = env_of(name), entry_of(algo, name)
+    env_id, entry = env_of(algo, name), entry_of(algo, name)
     if env_id == ENV_IDS["independent"]:  # two learners: the project's command, on the same entry
         with pytest.raises(
             SystemExit, match=r"cannot express.*python -m sb3_tennis\.train --view independent"
@@ -129,7 +132,7 @@ def test_every_entry_trains_saves_and_replays_through_rl_zoo3(tmp_path, monkeypa
 
 @pytest.mark.parametrize("algo, name", zoo_entries())
 def test_project_loader_and_rl_zoo3_read_every_entry_alike(algo, name):
-    env_id, conf = env_of(name), conf_of(algo, name)
+    env_id, conf = env_of(algo, name), conf_of(algo, name)
     ours = zoo.project_reading(algo, env_id, conf)
     managers = [zoo.TennisExperimentManager] + ([ExperimentManager] if name in VIEW_OF else [])
     for manager in managers:
