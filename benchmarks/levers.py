@@ -59,7 +59,7 @@ def per_episode(updates: int, max_per_step: int = 32) -> dict[str, Any]:
 
 def course(**overrides: Any) -> dict[str, Any]:
     """A variant of the course-style baseline (``zoo_configs/ddpg.yml:course``, shared view)."""
-    return {"entry": "course", **overrides}
+    return {"entry": "ddpg:course", **overrides}
 
 
 VARIANTS: dict[str, dict[str, Any]] = {
@@ -97,6 +97,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "course-2courts": course(env_kwargs={"n_courts": 2}),
     "course-8courts": course(env_kwargs={"n_courts": 8}),
     "course-b256": course(batch_size=256),
+    "maddpg-course": {"view": "joint", "algo": "maddpg", "entry": "maddpg:course"},
     "course-td3": course(algo="td3"),  # TD3's three refinements on top, then each one removed:
     "course-td3-no-smoothing": course(algo="td3", target_policy_noise=0.0),
     "course-td3-one-critic": course(
@@ -139,10 +140,11 @@ VARIANTS: dict[str, dict[str, Any]] = {
 
 
 def base_entry(view: str = "shared", algo: str = "ddpg", entry: str | None = None) -> dict[str, Any]:
-    """The view's entry in zoo_configs/<algo>.yml (or the entry ``entry`` of zoo_configs/ddpg.yml),
-    as ``python -m sb3_tennis.train`` reads it."""
+    """The view's entry in zoo_configs/<algo>.yml, or ``entry`` (``"<file>:<name>"``: the entry
+    ``name`` of zoo_configs/<file>.yml), as ``python -m sb3_tennis.train`` reads it."""
     if entry is not None:
-        return read_entry(zoo_config_path("ddpg"), entry)[1]
+        file, name = entry.split(":")
+        return read_entry(zoo_config_path(file), name)[1]
     return Setup(view, algo).entry()[1]
 
 

@@ -45,7 +45,7 @@ def test_course_variants_start_from_the_course_entry(tmp_path, monkeypatch):
     assert (setup.view, setup.algo) == ("shared", "td3")
     file, name = setup.config.rsplit(":", 1)
     written = yaml.safe_load(open(file))[name]
-    assert written == {**levers.base_entry(entry="course"), "policy_delay": 1}
+    assert written == {**levers.base_entry(entry="ddpg:course"), "policy_delay": 1}
     assert written["policy"] == "CoursePolicy"
 
 
