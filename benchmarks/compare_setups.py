@@ -6,7 +6,7 @@ solved or a cap, and report episodes, environment steps, gradient steps and wall
     python benchmarks/compare_setups.py --only joint-td3 maddpg --seeds 0 1
     python benchmarks/compare_setups.py --run joint-td3 --seed 3   # exactly one run
     python benchmarks/compare_setups.py --report                # no training: CSV, plots, table
-    python benchmarks/compare_setups.py --publish               # and the table into the README
+    python benchmarks/compare_setups.py --publish               # and the table into docs/benchmark.md
     python benchmarks/compare_setups.py --list                  # the matrix, with each row's command
     python benchmarks/compare_setups.py --smoke                 # CI: 1 seed, 400 timesteps, tiny nets
 
@@ -77,9 +77,9 @@ Outputs in ``--out``: ``runs.csv``, ``learning_curves.png`` (per setup, the medi
 seeds of the trailing 100-episode mean against episodes, a run that stopped held at its last value),
 ``episodes_to_solve.png`` (per setup, a box over the solved seeds and every seed as a point; a run
 not solved within its cap is drawn, marked x, on a "not solved" line above all the others) and
-``summary.md`` (the Markdown table, also printed). ``--publish`` also puts them where the README
-shows them, since the run folders stay on the machine that trained them (gitignored): the table,
-after a line of totals, between the README's ``PUBLISH_BEGIN`` and ``PUBLISH_END`` lines, the plots
+``summary.md`` (the Markdown table, also printed). ``--publish`` also puts them where the docs
+show them, since the run folders stay on the machine that trained them (gitignored): the table,
+after a line of totals, between docs/benchmark.md's ``PUBLISH_BEGIN`` and ``PUBLISH_END`` lines, the plots
 in ``docs/``, and runs.csv and summary.md in ``docs/benchmark/``. Medians in the table count an
 unsolved seed as never solving: a setup that solved on fewer than half its seeds has no median ("unsolved").
 
@@ -748,14 +748,15 @@ def totals(rows: list[dict[str, Any]]) -> str:
     return text
 
 
-def publish(rows: list[dict[str, Any]], docs: Path, readme: Path) -> None:
-    """Put a full benchmark's results where the README shows them: the table (with ``totals``) between
-    the README's ``PUBLISH_BEGIN`` and ``PUBLISH_END`` lines, the plots in ``docs``, and runs.csv (run
-    folders relative to the results folder) and summary.md in ``docs/benchmark/``."""
-    text = Path(readme).read_text()
+def publish(rows: list[dict[str, Any]], docs: Path, page: Path) -> None:
+    """Put a full benchmark's results where the docs show them: the table (with ``totals``) between
+    the ``PUBLISH_BEGIN`` and ``PUBLISH_END`` lines of ``page`` (docs/benchmark.md), the plots in
+    ``docs``, and runs.csv (run folders relative to the results folder) and summary.md in
+    ``docs/benchmark/``."""
+    text = Path(page).read_text()
     begin, end = text.find(PUBLISH_BEGIN), text.find(PUBLISH_END)
     if begin < 0 or end < begin:
-        raise ValueError(f"{readme} has no {PUBLISH_BEGIN!r} line followed by a {PUBLISH_END!r} line")
+        raise ValueError(f"{page} has no {PUBLISH_BEGIN!r} line followed by a {PUBLISH_END!r} line")
     if not rows:
         raise ValueError("no runs to publish")
     docs, table = Path(docs), markdown_table(rows)
@@ -766,7 +767,7 @@ def publish(rows: list[dict[str, Any]], docs: Path, readme: Path) -> None:
     plot_learning_curves(rows, docs / "learning_curves.png")
     plot_episodes_to_solve(rows, docs / "episodes_to_solve.png")
     block = f"{PUBLISH_BEGIN}\n{totals(rows)}\n\n{table}\n{PUBLISH_END}"
-    _write(Path(readme), text[:begin] + block + text[end + len(PUBLISH_END) :])
+    _write(Path(page), text[:begin] + block + text[end + len(PUBLISH_END) :])
 
 
 def report(out: Path, log=print) -> list[dict[str, Any]]:
@@ -855,7 +856,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--publish",
         action="store_true",
-        help="--report, then the table into README.md, the plots into docs/, runs.csv into docs/benchmark/",
+        help="--report, then the table into docs/benchmark.md, the plots and runs.csv into docs/",
     )
     parser.add_argument("--list", action="store_true", help="print the matrix and each row's command")
     parser.add_argument("--smoke", action="store_true", help=f"CI: seed 0, {SMOKE_CAP} timesteps, tiny nets")
@@ -876,7 +877,7 @@ def main(argv: list[str] | None = None) -> None:
                 raise ValueError(f"{out} holds no full benchmark ({marker}: {kind}): nothing to publish")
             rows = report(out)
             if args.publish:
-                publish(rows, ROOT / "docs", ROOT / "README.md")
+                publish(rows, ROOT / "docs", ROOT / "docs" / "benchmark.md")
             return
         setups = select([args.run] if args.run else args.only)
         seeds = [args.seed] if args.run else args.seeds
