@@ -333,6 +333,13 @@ def court_seed_state(seed: int) -> np.uint64:
     return np.random.SeedSequence(seed).generate_state(1, np.uint64)[0]
 
 
+def check_max_cycles(value: int) -> int:
+    """``max_cycles`` as an int, refused unless it is a positive integer."""
+    if isinstance(value, bool) or int(value) != value or value < 1:
+        raise ValueError(f"max_cycles must be a positive integer, got {value!r}")
+    return int(value)
+
+
 class TennisCourts:
     """N Tennis courts stepped together.
 
@@ -359,10 +366,8 @@ class TennisCourts:
     ) -> None:
         if int(n_courts) != n_courts or n_courts < 1:
             raise ValueError(f"n_courts must be a positive integer, got {n_courts!r}")
-        if int(max_cycles) != max_cycles or max_cycles < 1:
-            raise ValueError(f"max_cycles must be a positive integer, got {max_cycles!r}")
         n = self.n_courts = int(n_courts)
-        self.max_cycles = int(max_cycles)
+        self.max_cycles = check_max_cycles(max_cycles)
         self.observe_ball_velocity = bool(observe_ball_velocity)
         self.autoreset = bool(autoreset)
         self.bodies = np.zeros((n, 12), np.float32)
@@ -388,6 +393,8 @@ class TennisCourts:
             seeds = np.random.SeedSequence().generate_state(self.n_courts, np.uint32)
         elif isinstance(seed, (int, np.integer)):
             seeds = [int(seed) + i for i in range(self.n_courts)]
+        elif not isinstance(seed, Sequence | np.ndarray) or isinstance(seed, str):
+            raise ValueError(f"seed must be a non-negative integer, a sequence of them or None, got {seed!r}")
         else:
             seeds = list(seed)
             if len(seeds) != self.n_courts:

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import functools
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from sb3_tennis.core import OBS_SIZE, TennisCourts
+from sb3_tennis.core import OBS_SIZE, TennisCourts, check_max_cycles
 
 AGENTS = ("player_0", "player_1")
 
@@ -141,7 +142,7 @@ class TennisParallelEnv(ParallelEnv):
 
     @max_cycles.setter
     def max_cycles(self, value: int) -> None:
-        self.core.max_cycles = int(value)
+        self.core.max_cycles = check_max_cycles(value)
 
     @functools.cache  # noqa: B019 - PettingZoo wants the same object each call
     def observation_space(self, agent: str) -> spaces.Box:
@@ -169,6 +170,11 @@ class TennisParallelEnv(ParallelEnv):
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.agents:
             raise ValueError("step() called after the episode ended: call reset() first")
+        if not isinstance(actions, Mapping):
+            raise ValueError(
+                f"actions must be a dict {{agent: action}} for the agents {list(AGENTS)}, "
+                f"got a {type(actions).__name__}"
+            )
         if len(actions) != 2 or AGENTS[0] not in actions or AGENTS[1] not in actions:
             missing = [a for a in AGENTS if a not in actions]
             unknown = [a for a in actions if a not in AGENTS]

@@ -189,3 +189,21 @@ def test_final_returns_and_steps_under_autoreset():
     assert courts.final_steps[0] == 2
     assert courts.returns[0].tolist() == [0.0, 0.0] and courts.episode_steps(0) == 0
     assert courts.bodies[0, core.BALL_Y] == np.float32(6.0)  # a new serve
+
+
+def test_bad_seeds_actions_and_max_cycles_are_refused_naming_the_value(env):
+    with pytest.raises(
+        ValueError, match=r"seed must be a non-negative integer, a sequence of them or None, got 1.5"
+    ):
+        env.reset(seed=1.5)
+    with pytest.raises(ValueError, match=r"seeds must be non-negative integers, got -1"):
+        env.reset(seed=-1)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"actions must be a dict \{agent: action\} .* got a list"):
+        env.step([np.zeros(2), np.zeros(2)])
+    for bad in (0, -1, 2.5):
+        with pytest.raises(ValueError, match=f"max_cycles must be a positive integer, got {bad}"):
+            env.max_cycles = bad
+    assert env.max_cycles == 1001
+    env.max_cycles = 5
+    assert env.core.max_cycles == 5

@@ -188,3 +188,15 @@ def test_bad_view_arguments():
         env = TennisJointEnv()
         env.reset(seed=0)
         env.step(np.zeros(2))
+
+
+@pytest.mark.parametrize("view", [TennisJointEnv, TennisSelfPlayEnv])
+def test_stepping_an_ended_episode_says_to_reset(view):
+    env = view(max_cycles=1)
+    env.reset(seed=0)
+    assert env.step(env.action_space.sample())[3]  # truncated on its first step
+    with pytest.raises(ValueError, match=r"after the episode ended: call reset\(\) first") as e:
+        env.step(env.action_space.sample())
+    assert "autoreset" not in str(e.value)
+    env.reset()
+    env.step(env.action_space.sample())

@@ -7,7 +7,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from sb3_tennis.core import TennisCourts
+from sb3_tennis.core import DONE, TennisCourts
 from sb3_tennis.wrappers.common import check_obs_mode, episode_info
 
 
@@ -44,6 +44,8 @@ class CourtEnv(gym.Env):
 
     def _step_court(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool, bool, dict[str, Any]]:
         """Step with ``(2, 2)`` actions; returns per-agent (obs, rewards, terminated, truncated, info)."""
+        if self.courts.flags[0, DONE]:
+            raise ValueError("step() called before reset() or after the episode ended: call reset() first")
         if not np.isfinite(actions).all():
             raise ValueError(f"actions must be finite, got {actions.tolist()}")
         self._actions[0] = actions
