@@ -6,7 +6,10 @@ Keys are those rl_zoo3 reads (``n_timesteps``, ``policy``, ``policy_kwargs``, ``
 ``noise_type``, ``noise_std``, ``env_kwargs``, ``env_wrapper``, ``callback``, ``frame_stack``,
 ``normalize``) plus any argument of the algorithm's constructor. ``policy_kwargs`` strings such as
 ``"dict(net_arch=[256, 128], activation_fn=nn.ReLU)"`` are parsed by :func:`parse_expression`, which
-accepts literals, ``dict(...)`` and torch activation names only.
+accepts literals, ``dict(...)`` and torch activation names only. ``callback``, ``env_wrapper`` and
+``replay_buffer_class`` name classes by import path; the module is imported and the object must be a
+class of the key's kind (:func:`class_kinds`), or it is refused before anything is called. Values of
+the wrong type or range are refused with the key, the value and what it must be (``VALUE_RULES``).
 """
 
 from __future__ import annotations
@@ -14,6 +17,8 @@ from __future__ import annotations
 import ast
 import importlib
 import inspect
+import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -75,21 +80,144 @@ def import_by_name(name: str) -> Any:
         raise ValueError(f"cannot import {name!r}: {e}") from e
 
 
-def named_objects(spec: Any, key: str) -> list[tuple[Any, dict[str, Any]]]:
+def class_kinds() -> dict[str, tuple[type, str]]:
+    """The keys that name a class, and the kind of class each accepts."""
+    import gymnasium as gym
+    from stable_baselines3.common.buffers import ReplayBuffer
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    return {
+        "callback": (BaseCallback, "a subclass of stable_baselines3's BaseCallback"),
+        "env_wrapper": (gym.Wrapper, "a subclass of gymnasium.Wrapper"),
+        "replay_buffer_class": (ReplayBuffer, "a subclass of stable_baselines3's ReplayBuffer"),
+    }
+
+
+def import_class(name: Any, key: str) -> type:
+    """The class ``name`` (a dotted import path) if it is of the kind ``key`` accepts; anything else is
+    refused before it is called."""
+    base, kind = class_kinds()[key]
+    if not isinstance(name, str):
+        raise ValueError(f"{key}: {name!r} is not a class name; {key} takes {kind}, named by its import path")
+    try:
+        obj = import_by_name(name)
+    except ValueError as e:
+        raise ValueError(f"{key}: {e}") from e
+    if not (isinstance(obj, type) and issubclass(obj, base)):
+        what = f"the class {obj.__name__}" if isinstance(obj, type) else f"a {type(obj).__name__}"
+        raise ValueError(f"{key}: {name!r} is {what}, not {kind}; {key} takes {kind} only")
+    return obj
+
+
+def named_objects(spec: Any, key: str) -> list[tuple[type, dict[str, Any]]]:
     """rl_zoo3's ``callback`` / ``env_wrapper`` forms: a name, a ``{name: kwargs}`` dict, or a list
-    of those. Returns (class, kwargs) pairs."""
+    of those. Returns (class, kwargs) pairs, each class of the kind ``key`` accepts."""
     if spec is None:
         return []
     out = []
     for item in spec if isinstance(spec, list) else [spec]:
         if isinstance(item, str):
-            out.append((import_by_name(item), {}))
+            out.append((import_class(item, key), {}))
         elif isinstance(item, dict) and len(item) == 1:
             name, kwargs = next(iter(item.items()))
-            out.append((import_by_name(name), dict(kwargs or {})))
+            if kwargs is not None and not isinstance(kwargs, dict):
+                raise ValueError(f"{key}: the arguments of {name!r} must be a mapping, got {kwargs!r}")
+            out.append((import_class(name, key), dict(kwargs or {})))
         else:
             raise ValueError(f"{key}: expected a class name or {{name: kwargs}}, got {item!r}")
     return out
+
+
+# --- values -------------------------------------------------------------------------------------
+def _is_int(v: Any) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float, np.number)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _is_learning_rate(v: Any) -> bool:
+    if isinstance(v, str):
+        kind, _, value = v.partition("_")
+        try:
+            return kind == "lin" and float(value) > 0 and math.isfinite(float(value))
+        except ValueError:
+            return False
+    return _is_number(v) and v > 0
+
+
+def _is_train_freq(v: Any) -> bool:
+    if isinstance(v, (list, tuple)):
+        return len(v) == 2 and _is_int(v[0]) and v[0] >= 1 and v[1] in ("step", "episode")
+    return _is_int(v) and v >= 1
+
+
+def _at_least(low: int) -> Callable[[Any], bool]:
+    return lambda v: _is_int(v) and v >= low
+
+
+# key -> (what it must be, the check); the keys rl_zoo3 and the off-policy algorithms here read
+VALUE_RULES: dict[str, tuple[str, Callable[[Any], bool]]] = {
+    "n_timesteps": ("a whole number >= 1", lambda v: _is_number(v) and v >= 1 and float(v).is_integer()),
+    "n_envs": ("an integer >= 1", _at_least(1)),
+    "policy": ("a policy name such as 'MlpPolicy'", lambda v: isinstance(v, str)),
+    "policy_kwargs": ("a mapping or a 'dict(...)' string", lambda v: isinstance(v, (dict, str))),
+    "env_kwargs": ("a mapping", lambda v: v is None or isinstance(v, dict)),
+    "replay_buffer_kwargs": ("a mapping or a 'dict(...)' string", lambda v: isinstance(v, (dict, str))),
+    "learning_rate": ("a number > 0 or 'lin_<number > 0>'", _is_learning_rate),
+    "buffer_size": ("an integer >= 1", _at_least(1)),
+    "learning_starts": ("an integer >= 0", _at_least(0)),
+    "batch_size": ("an integer >= 1", _at_least(1)),
+    "tau": ("a number in (0, 1]", lambda v: _is_number(v) and 0 < v <= 1),
+    "gamma": ("a number in [0, 1]", lambda v: _is_number(v) and 0 <= v <= 1),
+    "train_freq": ("an integer >= 1 or [n, 'step' | 'episode']", _is_train_freq),
+    "gradient_steps": (
+        "an integer >= 1, or -1 (one per env step)",
+        lambda v: _is_int(v) and (v >= 1 or v == -1),
+    ),
+    "n_steps": ("an integer >= 1", _at_least(1)),
+    "noise_type": ("a string ('normal' or 'ornstein-uhlenbeck')", lambda v: isinstance(v, str)),
+    "noise_std": ("a number >= 0", lambda v: _is_number(v) and v >= 0),
+    "policy_delay": ("an integer >= 1", _at_least(1)),
+    "target_policy_noise": ("a number >= 0", lambda v: _is_number(v) and v >= 0),
+    "target_noise_clip": ("a number >= 0", lambda v: _is_number(v) and v >= 0),
+    "stats_window_size": ("an integer >= 1", _at_least(1)),
+    "optimize_memory_usage": ("true or false", lambda v: isinstance(v, bool)),
+    "twin_critics": ("true or false", lambda v: isinstance(v, bool)),
+    "share_actor": ("true or false", lambda v: isinstance(v, bool)),
+}
+
+
+def check_values(entry: dict[str, Any]) -> None:
+    """Refuse a value of the wrong type or range, naming its key, the value and what it must be."""
+    for key, value in entry.items():
+        if key in VALUE_RULES and not VALUE_RULES[key][1](value):
+            raise ValueError(f"{key}: {value!r} is not {VALUE_RULES[key][0]}")
+    if "noise_type" in entry and "noise_std" not in entry:
+        raise ValueError(f"noise_type {entry['noise_type']!r} needs noise_std (its standard deviation)")
+
+
+def check_policy_kwargs(policy_kwargs: dict[str, Any]) -> None:
+    """``net_arch`` (a list of layer sizes, or a dict of such lists) and ``activation_fn`` (a torch
+    module class) of a parsed ``policy_kwargs``."""
+    import torch.nn as nn
+
+    arch = policy_kwargs.get("net_arch")
+    lists = list(arch.values()) if isinstance(arch, dict) else [arch]
+    if "net_arch" in policy_kwargs and not all(
+        isinstance(sizes, list) and all(_is_int(n) and n >= 1 for n in sizes) for sizes in lists
+    ):
+        raise ValueError(
+            f"policy_kwargs: net_arch {arch!r} is not a list of layer sizes (integers >= 1) or a dict "
+            "of such lists (pi=..., qf=...)"
+        )
+    fn = policy_kwargs.get("activation_fn")
+    if fn is not None and not (isinstance(fn, type) and issubclass(fn, nn.Module)):
+        raise ValueError(
+            f"policy_kwargs: activation_fn {fn!r} is not a torch activation class; write policy_kwargs "
+            f'as a string, e.g. "dict(activation_fn=nn.ReLU)"'
+        )
 
 
 def linear_schedule(initial: float):
@@ -136,6 +264,11 @@ def read_entry(spec: str | Path, default_key: str | None = None) -> tuple[str, d
         raise ValueError(f"config file {path!r} must map entry names to hyperparameters")
     if key not in entries:
         raise ValueError(f"config file {path!r} has no entry {key!r}; it has {sorted(entries)}")
+    if not isinstance(entries[key] or {}, dict):
+        raise ValueError(
+            f"entry {key!r} of config file {path!r} must map hyperparameter names to values, "
+            f"got {entries[key]!r}"
+        )
     return key, dict(entries[key] or {})
 
 
@@ -152,27 +285,36 @@ def resolve(entry: dict[str, Any], algo_class: type, n_actions: int = 2) -> Hype
     unsupported = sorted(set(entry) & set(UNSUPPORTED_KEYS))
     if unsupported:
         raise ValueError(f"{unsupported} are rl_zoo3 keys that the Tennis views do not support")
+    check_values(entry)
     raw = dict(entry)
     hp = Hyperparams(algo_kwargs={}, raw=raw)
     hp.n_timesteps = int(float(entry.pop("n_timesteps"))) if "n_timesteps" in entry else None
     hp.policy = entry.pop("policy", "MlpPolicy")
+    aliases = getattr(algo_class, "policy_aliases", {})
+    if aliases and hp.policy not in aliases:
+        raise ValueError(
+            f"policy: {hp.policy!r} is not a policy of {algo_class.__name__}; expected one of {list(aliases)}"
+        )
     hp.n_envs = int(entry.pop("n_envs", 1))
     hp.env_kwargs = dict(entry.pop("env_kwargs", None) or {})
     hp.env_wrappers = named_objects(entry.pop("env_wrapper", None), "env_wrapper")
     hp.callbacks = named_objects(entry.pop("callback", None), "callback")
     for key in ("policy_kwargs", "replay_buffer_kwargs"):
         if isinstance(entry.get(key), str):
-            entry[key] = parse_expression(entry[key])
-    if isinstance(entry.get("replay_buffer_class"), str):
-        entry["replay_buffer_class"] = import_by_name(entry["replay_buffer_class"])
+            try:
+                entry[key] = parse_expression(entry[key])
+            except ValueError as e:
+                raise ValueError(f"{key}: {e}") from e
+            if not isinstance(entry[key], dict):
+                raise ValueError(f"{key}: {raw[key]!r} is not a mapping; write it as 'dict(...)'")
+    check_policy_kwargs(entry.get("policy_kwargs") or {})
+    if "replay_buffer_class" in entry:
+        entry["replay_buffer_class"] = import_class(entry["replay_buffer_class"], "replay_buffer_class")
     if isinstance(entry.get("train_freq"), list):
         entry["train_freq"] = tuple(entry["train_freq"])
     lr = entry.get("learning_rate")
     if isinstance(lr, str):
-        kind, _, value = lr.partition("_")
-        if kind != "lin":
-            raise ValueError(f"learning_rate {lr!r}: expected a number or 'lin_<initial value>'")
-        entry["learning_rate"] = linear_schedule(float(value))
+        entry["learning_rate"] = linear_schedule(float(lr.partition("_")[2]))
     noise_type, noise_std = entry.pop("noise_type", None), entry.pop("noise_std", None)
     if noise_type is not None:
         entry["action_noise"] = make_action_noise(noise_type, float(noise_std), n_actions)

@@ -29,7 +29,9 @@ adds, for the duration of the command:
   that names it and the accepted ones, and ``policy_kwargs`` strings are parsed by
   :func:`sb3_tennis.config.parse_expression`, so rl_zoo3's ``eval`` never runs on a config file.
   (``-params`` values on the command line are still evaluated by rl_zoo3's argument parser.)
-- ``--conf-file`` defaults to the project's ``zoo_configs/<algo>.yml`` for the Tennis env ids.
+- ``--conf-file`` defaults to the project's ``zoo_configs/<algo>.yml`` for the Tennis env ids; an
+  algorithm without one there (``--algo sac``) needs ``--conf-file``, rather than training on
+  rl_zoo3's own defaults for that algorithm.
 
 The independent view (``sb3_tennis/TennisIndependent-v0``) is two learners, each playing a frozen copy
 of the other in alternating phases: two models in one run, which rl_zoo3 (one model per run) cannot
@@ -377,7 +379,12 @@ def main(argv: list[str] | None = None) -> None:
             sys.exit(f"error: --conf-file {opts.conf_file} names an entry: choose its view with --env, "
                      f"one of {[i for i in ENV_IDS.values() if i != INDEPENDENT_ID]}")  # fmt: skip
         default_conf = zoo_config_path(opts.algo)
-        if opts.conf_file is None and opts.env in ENV_IDS.values() and default_conf.is_file():
+        if opts.conf_file is None and opts.env in ENV_IDS.values():
+            if not default_conf.is_file():
+                have = sorted(p.stem for p in default_conf.parent.glob("*.yml"))
+                sys.exit(f"error: zoo_configs/ has no {opts.algo}.yml (it has {have}): rl_zoo3 would train "
+                         f"{opts.env} on its own {opts.algo} defaults, made for other tasks. Give the "
+                         "hyperparameters with --conf-file FILE[:ENTRY]")  # fmt: skip
             args += ["--conf-file", str(default_conf)]
     if command == "enjoy" and opts.env == SHARED_ID and (opts.n_envs or 1) < 2:
         args += ["--n-envs", "2"]  # one court: rl_zoo3's enjoy loop assumes one done flag per row

@@ -244,3 +244,16 @@ def test_record_video_writes_the_match(tmp_path, monkeypatch, view):
     clip = frames(video)
     assert clip.shape[1:] == (360, 600, 3) and len(clip) >= 20
     assert clip.std(axis=0).max() > 0  # the ball moves
+
+
+def test_an_algorithm_without_a_project_config_needs_one_and_configs_run_no_code(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    joint = ENV_IDS["joint"]
+    base = ["train", "--env", joint, "-f", str(tmp_path / "logs"), "-n", "100", *FAST]
+    with pytest.raises(SystemExit, match=r"zoo_configs/ has no sac.yml .*rl_zoo3 would train .*--conf-file"):
+        zoo.main([*base, "--algo", "sac"])
+    pwn = tmp_path / "pwn.yml"
+    pwn.write_text(yaml.safe_dump({joint: {"callback": [{"os.system": {"command": "touch pwned"}}]}}))
+    with pytest.raises(SystemExit, match=r"callback: 'os.system' is a builtin_function_or_method, not a"):
+        zoo.main([*base, "--algo", "td3", "--conf-file", str(pwn)])
+    assert not (tmp_path / "pwned").exists() and not list(tmp_path.rglob("*.zip"))
