@@ -41,7 +41,8 @@ report's episodes to solve: a run that has not solved by then has missed that ba
 ``--cap-minutes`` of training (default none), checked by the ``RunCap`` callback after every step.
 The benchmark resumes where it stopped: a finished run (solved, or at one of its caps) is skipped,
 an unfinished one continues from its checkpoint (replay buffer and counters included) with
-``train(..., resume=folder)``, and raising a cap continues the unsolved ones. A lock file keeps two
+``train(..., resume=folder)``, a folder without a checkpoint (a run killed before its first) is
+started again, and raising a cap continues the unsolved ones. A lock file keeps two
 processes off the same run, so several copies can share one ``--out``; on several machines, launch
 ``--run NAME --seed S`` there and copy the run folders into one ``--out`` for ``--report``. The
 hyperparameters are the zoo entries as they are when a run starts (run.yml keeps them; a resumed run
@@ -98,7 +99,6 @@ import fcntl
 import io
 import json
 import math
-import os
 import statistics
 import sys
 import zipfile
@@ -111,8 +111,9 @@ import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_tennis.plot import read_scores
+from sb3_tennis.run import Run, atomic_write
 from sb3_tennis.score import SOLVED_MEAN, SOLVED_WINDOW, ScoreTracker
-from sb3_tennis.train import Run, Setup, train, zoo_config_path
+from sb3_tennis.train import Setup, train, zoo_config_path
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = ROOT / "benchmarks" / "results"
@@ -333,8 +334,9 @@ def analyse_scores(scores: Sequence[float], steps: Sequence[float] = (), wall_cl
 
 
 def read_state(folder: Path) -> dict[str, Any] | None:
-    path = folder / "checkpoint" / "state.json"
-    return json.loads(path.read_text()) if (folder / "run.yml").is_file() and path.is_file() else None
+    """The run's checkpoint manifest (None if the folder holds no checkpointed run)."""
+    run = Run(folder)
+    return run.checkpoint_state() if run.run_yml.is_file() else None
 
 
 def model_counters(path: Path) -> tuple[int, int]:
@@ -345,11 +347,11 @@ def model_counters(path: Path) -> tuple[int, int]:
     return int(data["_n_updates"]), int(data["num_timesteps"])
 
 
-def checkpoint_counters(folder: Path, view: str) -> tuple[int, int]:
+def checkpoint_counters(folder: Path) -> tuple[int, int]:
     """Gradient steps and timesteps of the checkpointed model(s), summed over the independent
-    view's two learners. The checkpoint and state.json are written together, so they agree."""
-    names = ["player_0", "player_1"] if view == "independent" else [""]
-    counts = [model_counters(Run.model_file(folder / "checkpoint", name)) for name in names]
+    view's two learners. A checkpoint is saved as a whole, so they agree with its state.json."""
+    run = Run(folder)
+    counts = [model_counters(path) for path in run.checkpoint_models(run.checkpoint_state())]
     return sum(c[0] for c in counts), sum(c[1] for c in counts)
 
 
@@ -358,7 +360,7 @@ def read_run(folder: Path) -> dict[str, Any] | None:
     state = read_state(folder)
     if state is None:
         return None
-    doc = yaml.safe_load((folder / "run.yml").read_text())
+    doc = Run(folder).read()
     setup = doc["setup"]
     bench = json.loads((folder / "bench.json").read_text()) if (folder / "bench.json").is_file() else {}
     cols = read_scores(folder / "scores.csv") if (folder / "scores.csv").is_file() else {}
@@ -366,7 +368,7 @@ def read_run(folder: Path) -> dict[str, Any] | None:
     row: dict[str, Any] = analyse_scores(
         cols.get("score", [])[:n], cols.get("steps", [])[:n], cols.get("wall_clock", [])[:n]
     )
-    gradient_steps, timesteps = checkpoint_counters(folder, setup["view"])
+    gradient_steps, timesteps = checkpoint_counters(folder)
     caps = Caps(bench["cap"], bench.get("cap_episodes"), bench.get("cap_seconds")) if "cap" in bench else None
     solve = json.loads((folder / "solve.json").read_text()) if (folder / "solve.json").is_file() else None
     if row["solved"] and solve is None and setup.get("stop_on_solved", True):
@@ -415,9 +417,7 @@ def collect(out: Path) -> list[dict[str, Any]]:
 
 # --- launching one run ----------------------------------------------------------------------------
 def _write(path: Path, data: str) -> None:
-    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(data)
-    os.replace(tmp, path)
+    atomic_write(path, data.encode())
 
 
 def smoke_entry(bench_setup: BenchSetup) -> dict[str, Any]:
@@ -435,7 +435,7 @@ def smoke_config(bench_setup: BenchSetup, folder: Path) -> str:
 
 
 def _warn_if_stale(folder: Path, bench_setup: BenchSetup, seed: int, entry: dict[str, Any]) -> None:
-    doc = yaml.safe_load((folder / "run.yml").read_text())
+    doc = Run(folder).read()
     recorded = {k: doc["setup"][k] for k in ("view", "algo", "obs", "seed")}
     wanted = {"view": bench_setup.view, "algo": bench_setup.algo, "obs": bench_setup.obs, "seed": seed}
     if recorded != wanted:
@@ -484,7 +484,8 @@ def launch(
                 if smoke:
                     setup.config = smoke_config(bench_setup, folder)
                     setup.phase_steps = SMOKE_PHASE_STEPS
-                action, kwargs = "started", {"out": folder}
+                # without a checkpoint nothing is recorded: a run killed before its first starts again
+                action, kwargs = "started", {"out": folder, "overwrite": not Run(folder).state_json.exists()}
             else:
                 entry = smoke_entry(bench_setup) if smoke else bench_setup.entry()
                 _warn_if_stale(folder, bench_setup, seed, entry)
@@ -505,16 +506,16 @@ def launch(
             summary = train(setup, progress_bar=progress_bar, verbose=verbose, **kwargs)
             actions.append(action)
             if summary["solved_at"] is not None and not (folder / "solve.json").exists():
-                _record_solve(folder, bench_setup.view)
+                _record_solve(folder)
             solved = f"solved at episode {summary['solved_at']}" if summary["solved_at"] else "not solved"
             log(f"{tag} {solved}; {summary['episodes']} episodes, {summary['timesteps']} timesteps, "
                 f"{summary['wall_clock']} s")  # fmt: skip
         return actions[0] if actions else "skipped"
 
 
-def _record_solve(folder: Path, view: str) -> None:
+def _record_solve(folder: Path) -> None:
     """The counters at the solve, before an after-solve phase moves them on."""
-    gradient_steps, timesteps = checkpoint_counters(folder, view)
+    gradient_steps, timesteps = checkpoint_counters(folder)
     _write(folder / "solve.json", json.dumps({"gradient_steps": gradient_steps, "timesteps": timesteps}))
 
 
@@ -525,17 +526,17 @@ def _next_step(folder: Path, row: dict[str, Any], caps: Caps, after_solve: int) 
     if not row["solved"]:
         return ("skipped", {}) if caps.reached(row) else ("resumed", {"resume": folder})
     if not (folder / "solve.json").exists():
-        _record_solve(folder, row["view"])
+        _record_solve(folder)
     target = row["episodes_to_solve"] + after_solve
     if after_solve <= 0 or row["episodes"] >= target:
         return "skipped", {}
-    doc = yaml.safe_load((folder / "run.yml").read_text())
+    doc = Run(folder).read()
     doc["setup"]["stop_on_solved"] = False
     doc["hyperparams"]["callback"] = [
         *callback_list(doc["hyperparams"].get("callback")),
         {STOP_CALLBACK: {"episode": target}},
     ]
-    _write(folder / "run.yml", yaml.safe_dump(doc, sort_keys=False))
+    Run(folder).write_setup(doc)
     # Bounded by episodes, not by the cap: with n courts in parallel, after_solve more episodes take
     # at most (after_solve + n) * MAX_CYCLES court steps, and a court step is at most 2 timesteps
     # (the shared view's two rows).

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import os
 import time
 from pathlib import Path
 
@@ -99,11 +100,18 @@ class TennisScoreCallback(BaseCallback):
         if self._csv is not None:
             self._csv.flush()
 
+    def flush(self) -> None:
+        """Write the rows so far to disk (fsync): a checkpoint counts on them."""
+        if self._csv is not None:
+            self._csv.flush()
+            os.fsync(self._csv.fileno())
+
     def _on_training_end(self) -> None:
         if self._running:  # several learn() calls (the independent view's phases) add up
             self.time_offset += time.perf_counter() - self._start
             self._running = False
         if self._csv is not None:
+            self.flush()
             self._csv.close()
             self._csv = None
 

@@ -16,11 +16,12 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from sb3_tennis.core import TennisCourts
+from sb3_tennis.run import Run
 from sb3_tennis.score import episode_score
 from sb3_tennis.tennis import AGENTS
+from sb3_tennis.video import check_video_path
 from sb3_tennis.wrappers.common import agent_observations
 
 # Observations (N, 2, 24) of N courts -> actions (N, 2, 2).
@@ -52,13 +53,9 @@ def load_court_policy(path: str | Path) -> CourtPolicy:
 
     path = Path(path)
     if path.is_dir():
-        if not (path / "run.yml").is_file():
-            raise ValueError(f"{str(path)!r} holds no run (no run.yml)")
-        setup = yaml.safe_load((path / "run.yml").read_text())["setup"]
-        if setup["view"] == "independent":
-            names = [path / f"model_{a}.zip" for a in AGENTS]
-        else:
-            names = [path / "model.zip"]
+        run = Run(path)
+        setup = run.setup()
+        names = run.models()
         for name in names:
             if not name.is_file():
                 raise ValueError(f"run {str(path)!r} has no {name.name}: has it finished training?")
@@ -77,6 +74,8 @@ def load_court_policy(path: str | Path) -> CourtPolicy:
 
 def evaluate(policy: CourtPolicy, episodes: int = 100, seed: int = 0, max_cycles: int = 1001) -> list[float]:
     """Scores of ``episodes`` episodes, one per court, played side by side."""
+    if int(episodes) != episodes or episodes < 1:
+        raise ValueError(f"episodes {episodes!r}: expected an integer >= 1 (one court per episode)")
     courts = TennisCourts(episodes, max_cycles, autoreset=True)
     obs = courts.reset(seed=seed)
     scores: list[float | None] = [None] * episodes
@@ -109,10 +108,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--video-steps", type=int, default=None, help="cut the video after this many steps")
     args = parser.parse_args(argv)
     try:
+        if args.video:
+            check_video_path(args.video)
+        if args.video_steps is not None and args.video_steps < 1:
+            raise ValueError(f"--video-steps {args.video_steps}: expected an integer >= 1")
         policy = load_court_policy(args.path)
+        scores = evaluate(policy, args.episodes, args.seed)
     except ValueError as e:
         sys.exit(f"error: {e}")
-    scores = evaluate(policy, args.episodes, args.seed)
     result = {
         "episodes": len(scores),
         "mean_score": round(float(np.mean(scores)), 4),

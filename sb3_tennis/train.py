@@ -5,28 +5,34 @@
     python -m sb3_tennis.train --config zoo_configs/ddpg.yml:seed-report --view independent
     python -m sb3_tennis.train --resume runs/selfplay-ddpg-local-seed0
 
-The run folder gets the model(s) as SB3 .zip, scores.csv (one row per episode), scores.png (like
-the seed report's Figure 2), TensorBoard logs in tb/, run.yml (the setup) and checkpoint/ (model,
-replay buffer and counters, written atomically, so a crash or Ctrl-C leaves it readable).
+The run folder (:mod:`sb3_tennis.run`) gets the model(s) as SB3 .zip, scores.csv (one row per
+episode), scores.png (like the seed report's Figure 2), TensorBoard logs in tb/, run.yml (the setup)
+and checkpoint/ (models, replay buffers and counters, saved as a whole). A folder that already holds a
+run is refused (--overwrite replaces it). Ctrl-C or SIGTERM stops the training at its next step,
+saves a checkpoint and the models there, and exits with 128 + the signal's number (130, 143).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
+import dataclasses
 import json
-import os
+import signal
 import sys
+import threading
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_tennis.config import Hyperparams, read_entry, resolve
+from sb3_tennis.run import Run
 from sb3_tennis.score import ScoreTracker
 
 VIEWS = ("shared", "selfplay", "independent", "joint")
@@ -39,6 +45,7 @@ ENV_IDS = {
 }
 DEFAULT_VIEW, DEFAULT_ALGO = "selfplay", "ddpg"  # make train: the measured best (README)
 CHECKPOINT_EVERY = 20_000  # model timesteps between checkpoints
+RESUME_FIELDS = ("total_timesteps", "stop_on_solved")  # what a resumed run takes from the caller
 
 
 def algorithms() -> dict[str, type]:
@@ -76,6 +83,11 @@ class Setup:
         for name, (value, accepted) in choices.items():
             if value not in accepted:
                 raise ValueError(f"unknown {name} {value!r}; expected one of {list(accepted)}")
+        numbers = {"seed": (self.seed, 0), "total_timesteps": (self.total_timesteps, 1)}
+        numbers["phase_steps"] = (self.phase_steps, 1)
+        for name, (value, low) in numbers.items():
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < low):
+                raise ValueError(f"{name} {value!r}: expected an integer >= {low}")
         if self.view == "joint" and self.obs == "full":
             raise ValueError("obs='full' applies to the shared, selfplay and independent views, not 'joint'")
         if self.algo == "maddpg" and self.view != "joint":
@@ -122,95 +134,12 @@ def make_env(view: str, obs: str, hp: Hyperparams, seed: int, side: str | None =
         raise ValueError(f"bad env_kwargs {kwargs} for {env_class.__name__}: {e}") from e
 
 
-class Run:
-    """A run folder: setup, models, checkpoint, scores."""
-
-    def __init__(self, out: str | Path, setup: Setup) -> None:
-        self.dir = Path(out)
-        self.setup = setup
-        self.checkpoint = self.dir / "checkpoint"
-        self.scores_csv = self.dir / "scores.csv"
-        self.tb = self.dir / "tb"
-
-    def names(self) -> list[str]:
-        return ["player_0", "player_1"] if self.setup.view == "independent" else [""]
-
-    @staticmethod
-    def model_file(folder: Path, name: str) -> Path:
-        return folder / (f"model_{name}.zip" if name else "model.zip")
-
-    # --- setup ----------------------------------------------------------------------------
-    def write_setup(self, entry_name: str, entry: dict[str, Any]) -> None:
-        self.dir.mkdir(parents=True, exist_ok=True)
-        doc = {"setup": vars(self.setup), "entry": entry_name, "hyperparams": entry}
-        atomic_write(self.dir / "run.yml", yaml.safe_dump(doc, sort_keys=False).encode())
-
-    @classmethod
-    def open(cls, folder: str | Path) -> tuple[Run, dict[str, Any]]:
-        """An existing run folder, for resuming."""
-        folder = Path(folder)
-        if not (folder / "run.yml").is_file():
-            raise ValueError(f"{str(folder)!r} holds no run (no run.yml); start one with --out")
-        doc = yaml.safe_load((folder / "run.yml").read_text())
-        run = cls(folder, Setup(**doc["setup"]))
-        if not (run.checkpoint / "state.json").is_file():
-            raise ValueError(f"run {str(folder)!r} has no checkpoint yet (checkpoint/state.json)")
-        return run, doc["hyperparams"]
-
-    # --- checkpoints -----------------------------------------------------------------------
-    def save_checkpoint(self, models: list[Any], callback: Any) -> None:
-        """Models, replay buffers and counters; each file is replaced atomically, the state last."""
-        self.checkpoint.mkdir(parents=True, exist_ok=True)
-        for name, model in zip(self.names(), models):
-            target = self.model_file(self.checkpoint, name)
-            model.save(tmp := target.with_suffix(".tmp.zip"))
-            os.replace(tmp, target)
-            buffer = self.checkpoint / f"replay_buffer{'_' + name if name else ''}.pkl"
-            model.save_replay_buffer(tmp := buffer.with_suffix(".tmp.pkl"))
-            os.replace(tmp, buffer)
-        state = {
-            "timesteps": [int(m.num_timesteps) for m in models],
-            "env_steps": callback.env_steps,
-            "episodes": callback.tracker.episodes,
-            "wall_clock": callback.wall_clock(),
-        }
-        atomic_write(self.checkpoint / "state.json", json.dumps(state).encode())
-
-    def load_checkpoint(self, algo_class: type, envs: list[Any]) -> tuple[list[Any], dict[str, Any]]:
-        state = json.loads((self.checkpoint / "state.json").read_text())
-        models = []
-        for name, env in zip(self.names(), envs):
-            model = algo_class.load(self.model_file(self.checkpoint, name), env=env, device="cpu")
-            model.load_replay_buffer(self.checkpoint / f"replay_buffer{'_' + name if name else ''}.pkl")
-            models.append(model)
-        return models, state
-
-    def tracker_until(self, episodes: int) -> ScoreTracker:
-        """The score tracker as it was at the checkpoint; later rows of scores.csv are dropped."""
-        from sb3_tennis.plot import read_scores
-
-        tracker = ScoreTracker()
-        if not self.scores_csv.exists():
-            return tracker
-        lines = self.scores_csv.read_text().splitlines()[: episodes + 1]
-        atomic_write(self.scores_csv, ("\n".join(lines) + "\n").encode())
-        for score in read_scores(self.scores_csv).get("score", []):
-            tracker.add(score)
-        return tracker
-
-
-def atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
-
-
 class CheckpointEvery(BaseCallback):
-    """A callback that checkpoints the run every ``every`` timesteps of its model."""
+    """A callback that calls ``save()`` every ``every`` timesteps of its model."""
 
-    def __init__(self, run: Run, models: list[Any], score_cb: Any, every: int) -> None:
+    def __init__(self, save: Callable[[], None], every: int) -> None:
         super().__init__()
-        self.run, self.models, self.score_cb, self.every = run, models, score_cb, every
+        self.save, self.every = save, every
         self._last: int | None = None
 
     def _on_step(self) -> bool:
@@ -218,8 +147,67 @@ class CheckpointEvery(BaseCallback):
             self._last = self.num_timesteps
         if self.num_timesteps - self._last >= self.every:
             self._last = self.num_timesteps
-            self.run.save_checkpoint(self.models, self.score_cb)
+            self.save()
         return True
+
+
+# --- stopping on a signal ------------------------------------------------------------------------
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class Interrupted(KeyboardInterrupt):
+    """Training stopped by SIGINT (Ctrl-C) or SIGTERM (``timeout``, ``docker stop``, a SLURM job's end)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+@dataclass
+class StopRequest:
+    """The first SIGINT or SIGTERM received inside :func:`stop_signals` (None: none yet)."""
+
+    signum: int | None = None
+    depth: int = 0
+
+
+STOP = StopRequest()
+
+
+@contextlib.contextmanager
+def stop_signals() -> Iterator[StopRequest]:
+    """Inside: the first SIGINT or SIGTERM is a request to stop, recorded in :data:`STOP` (training
+    reads it at its next step, through :class:`StopOnSignal`); a second one raises
+    :class:`Interrupted` at once. Nested blocks share the outermost one's; outside the main thread
+    it changes nothing."""
+    if STOP.depth or threading.current_thread() is not threading.main_thread():
+        STOP.depth += 1
+        try:
+            yield STOP
+        finally:
+            STOP.depth -= 1
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        if STOP.signum is not None:
+            raise Interrupted(signum)
+        STOP.signum = signum
+
+    previous = {s: signal.signal(s, handler) for s in STOP_SIGNALS}
+    STOP.depth = 1
+    try:
+        yield STOP
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+        STOP.signum, STOP.depth = None, 0
+
+
+class StopOnSignal(BaseCallback):
+    """Ends ``learn()`` at the step after a stop request of :func:`stop_signals`."""
+
+    def _on_step(self) -> bool:
+        return STOP.signum is None
 
 
 def build_callbacks(hp: Hyperparams) -> list[Any]:
@@ -232,6 +220,33 @@ def build_callbacks(hp: Hyperparams) -> list[Any]:
     return out
 
 
+def _resumed_setup(setup: Setup, run: Run) -> tuple[Setup, dict[str, Any]]:
+    """The setup a resumed run trains on: its own (run.yml), with ``setup``'s new budget and, if
+    ``setup.stop_on_solved`` is False, training on past the solve. Other fields must be left at their
+    defaults. Returns it and the run's hyperparameters."""
+    given = [
+        f"{f.name}={getattr(setup, f.name)!r}"
+        for f in dataclasses.fields(Setup)
+        if f.name not in RESUME_FIELDS and getattr(setup, f.name) != f.default
+    ]
+    if given:
+        raise ValueError(
+            f"a resumed run trains its own setup ({run.run_yml}); {', '.join(given)} cannot be given: "
+            f"only {' and '.join(RESUME_FIELDS)}"
+        )
+    doc = run.read()
+    if not isinstance(doc.get("hyperparams"), dict):
+        raise ValueError(f"{run.run_yml} has no 'hyperparams' mapping: it was not written by the training")
+    try:
+        recorded = Setup(**doc["setup"])
+    except TypeError as e:
+        raise ValueError(f"{run.run_yml}: its setup {doc['setup']} is not one of this version ({e})") from e
+    if setup.total_timesteps is not None:
+        recorded.total_timesteps = setup.total_timesteps
+    recorded.stop_on_solved = recorded.stop_on_solved and setup.stop_on_solved
+    return recorded, doc["hyperparams"]
+
+
 def train(
     setup: Setup,
     out: str | Path | None = None,
@@ -239,34 +254,41 @@ def train(
     progress_bar: bool = True,
     verbose: int = 1,
     callbacks: list[Any] | None = None,
+    overwrite: bool = False,
 ) -> dict[str, Any]:
-    """Train ``setup`` into the run folder ``out``, or continue the run ``resume`` (its own setup,
-    with ``setup.total_timesteps`` as the new budget if given). ``callbacks``: more SB3 callbacks,
-    after the entry's own (not part of run.yml; tune.py reports its trials with one).
+    """Train ``setup`` into the run folder ``out``, or continue the run ``resume``. ``callbacks``:
+    more SB3 callbacks, after the entry's own (not part of run.yml; tune.py reports its trials with one).
 
-    Every bad name or key is refused before any training starts. Returns a summary: solved_at
-    (episode), episodes, env_steps, timesteps, wall_clock, best_mean, run folder.
+    A new run refuses a folder that holds a run, unless ``overwrite`` (which replaces it). A resumed
+    run trains its own setup (run.yml) from its checkpoint, with ``setup.total_timesteps`` as the new
+    budget if given, and on past the solve if ``setup.stop_on_solved`` is False; the other fields of
+    ``setup`` must be left at their defaults.
+
+    Every bad name, key, value or folder is refused before any training starts. On Ctrl-C or SIGTERM,
+    training stops at its next step, the checkpoint and the models are saved there, and
+    :class:`Interrupted` is raised. Returns a summary: solved_at (episode), episodes, env_steps,
+    timesteps, wall_clock, best_mean, run folder.
     """
     import torch as th
 
     from sb3_tennis.callbacks import TennisScoreCallback
-    from sb3_tennis.plot import plot_scores
     from sb3_tennis.wrappers import SelfPlayCallback
 
     if resume is not None:
-        run, entry = Run.open(resume)
-        if setup.total_timesteps is not None:  # a new budget for the resumed run
-            run.setup.total_timesteps = setup.total_timesteps
-        setup = run.setup
-        entry_name = "(resumed)"
+        if out is not None or overwrite:
+            raise ValueError(f"a resumed run stays in its own folder {str(resume)!r}: no out or overwrite")
+        run = Run(resume)
+        setup, entry = _resumed_setup(setup, run)
     else:
         setup.check()
         entry_name, entry = setup.entry()
-        run = Run(out or f"runs/{setup.view}-{setup.algo}-{setup.obs}-seed{setup.seed}", setup)
+        run = Run(out or f"runs/{setup.view}-{setup.algo}-{setup.obs}-seed{setup.seed}")
     setup.check()
     algo_class = algorithms()[setup.algo]
     hp = resolve(entry, algo_class, n_actions=4 if setup.view == "joint" else 2)
-    total = int(setup.total_timesteps or hp.n_timesteps or 1_000_000)
+    if resume is None:
+        run.refuse_if_taken(overwrite)
+    total = int(setup.total_timesteps if setup.total_timesteps is not None else hp.n_timesteps or 1_000_000)
     th.set_num_threads(1)  # small networks: one thread is fastest on a 2-core machine
 
     sides = ["player_0", "player_1"] if setup.view == "independent" else [None]
@@ -277,7 +299,10 @@ def train(
 
     if resume is not None:
         models, state = run.load_checkpoint(algo_class, envs)
-        tracker = run.tracker_until(state["episodes"])
+        tracker = ScoreTracker()
+        for score in run.restore_scores(state):
+            tracker.add(score)
+        run.write_setup({**run.read(), "setup": vars(setup)})  # the new budget and stop rule
         score_cb = TennisScoreCallback(
             setup.stop_on_solved,
             csv_path=run.scores_csv,
@@ -286,9 +311,6 @@ def train(
             env_steps=state["env_steps"],
         )
     else:
-        run.write_setup(entry_name, entry)
-        if run.scores_csv.exists():
-            run.scores_csv.unlink()
         models = []
         for i, env in enumerate(envs):
             kwargs = copy.deepcopy(hp.algo_kwargs)
@@ -306,37 +328,64 @@ def train(
                 )
             except (TypeError, ValueError) as e:
                 raise ValueError(f"bad hyperparameters for {setup.algo}: {e}") from e
+        if overwrite:
+            run.clear()
+        run.write_setup({"setup": vars(setup), "entry": entry_name, "hyperparams": entry})
         score_cb = TennisScoreCallback(setup.stop_on_solved, csv_path=run.scores_csv)
-        run.save_checkpoint(models, score_cb)
     score_cb.verbose = verbose
-    start = time.perf_counter()
-    try:
-        if setup.view == "independent":
-            _learn_independent(
-                models, envs, total, setup.phase_steps, score_cb, run, extra_callbacks, progress_bar
-            )
-        else:
-            from stable_baselines3.common.callbacks import CallbackList
 
-            model = models[0]
-            callbacks = [score_cb, CheckpointEvery(run, models, score_cb, CHECKPOINT_EVERY), *extra_callbacks]
-            model.learn(
-                max(total - model.num_timesteps, 0),
-                callback=CallbackList(callbacks),
-                progress_bar=progress_bar,
-                tb_log_name="run",
-                reset_num_timesteps=resume is None,
-            )
-    finally:
+    def checkpoint() -> None:
+        score_cb.flush()
+        counters = {"env_steps": score_cb.env_steps, "episodes": score_cb.tracker.episodes}
+        run.save_checkpoint(models, {**counters, "wall_clock": score_cb.wall_clock()})
+
+    def finish() -> None:
+        """The checkpoint and the models where training stopped, and the learning curve."""
         score_cb._on_training_end()  # closes scores.csv also when learn() raised (SB3 then skips it)
-        run.save_checkpoint(models, score_cb)
-        for name, model in zip(run.names(), models):
-            model.save(run.model_file(run.dir, name))
-        plot_scores(
-            run.scores_csv,
-            run.dir / "scores.png",
-            f"{setup.view} view, {setup.algo.upper()}, seed {setup.seed}",
-        )
+        checkpoint()
+        run.save_models(models)
+        if run.scores_csv.exists():
+            from sb3_tennis.plot import plot_scores
+
+            title = f"{setup.view} view, {setup.algo.upper()}, seed {setup.seed}"
+            plot_scores(run.scores_csv, run.scores_png, title)
+
+    if resume is None:
+        checkpoint()
+    start = time.perf_counter()
+    per_step = [score_cb, StopOnSignal(), CheckpointEvery(checkpoint, CHECKPOINT_EVERY), *extra_callbacks]
+    with stop_signals() as stop:
+        try:
+            if setup.view == "independent":
+                _learn_independent(models, envs, total, setup.phase_steps, score_cb, per_step, progress_bar)
+            else:
+                from stable_baselines3.common.callbacks import CallbackList
+
+                models[0].learn(
+                    max(total - models[0].num_timesteps, 0),
+                    callback=CallbackList(per_step),
+                    progress_bar=progress_bar,
+                    tb_log_name="run",
+                    reset_num_timesteps=resume is None,
+                )
+        except Interrupted:
+            raise  # a second Ctrl-C or SIGTERM: out at once, the last complete checkpoint stays
+        except BaseException as error:
+            try:
+                finish()  # the run as it was at the error
+            except Exception as e:  # ... but the error that stopped training is the one shown
+                print(f"warning: the run could not be saved after {error!r}: {e!r}", file=sys.stderr)
+            raise
+        finish()
+        if stop.signum is not None:
+            if verbose:
+                print(
+                    f"{signal.Signals(stop.signum).name}: stopped at {sum(m.num_timesteps for m in models)} "
+                    f"timesteps; checkpoint and models saved in {run.dir}. Continue: python -m "
+                    f"sb3_tennis.train --resume {run.dir}",
+                    file=sys.stderr,
+                )
+            raise Interrupted(stop.signum)
     t = score_cb.tracker
     summary = {
         "run": str(run.dir),
@@ -355,9 +404,7 @@ def train(
     return summary
 
 
-def _learn_independent(
-    models, envs, total, phase_steps, score_cb, run, extra_callbacks, progress_bar
-) -> None:
+def _learn_independent(models, envs, total, phase_steps, score_cb, callbacks, progress_bar) -> None:
     """Two learners, each against a frozen copy of the other, in alternating phases of
     ``phase_steps`` timesteps each (learner 0 first)."""
     from stable_baselines3.common.callbacks import CallbackList
@@ -367,7 +414,6 @@ def _learn_independent(
 
     bar = tqdm(total=total, disable=not progress_bar, desc="independent learners")
     bar.update(sum(m.num_timesteps for m in models))
-    checkpoint = CheckpointEvery(run, models, score_cb, CHECKPOINT_EVERY)
     while sum(m.num_timesteps for m in models) < total and not (
         score_cb.stop_on_solved and score_cb.tracker.solved
     ):
@@ -379,7 +425,7 @@ def _learn_independent(
                 break
             models[i].learn(
                 min(phase_steps, remaining),
-                callback=CallbackList([score_cb, checkpoint, *extra_callbacks]),
+                callback=CallbackList(callbacks),
                 reset_num_timesteps=False,
                 tb_log_name=f"run_player_{i}",
             )
@@ -391,14 +437,17 @@ def _learn_independent(
     bar.close()
 
 
+RESUME_FLAGS = ("view", "algo", "obs", "seed", "config", "out", "phase_steps")  # refused with --resume
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--view", default=DEFAULT_VIEW, help=f"one of {list(VIEWS)} (default {DEFAULT_VIEW})")
-    parser.add_argument("--algo", default=DEFAULT_ALGO, help=f"ddpg, td3 or maddpg (default {DEFAULT_ALGO})")
-    parser.add_argument("--obs", default="local", help="local (24 floats per racket) or full (48)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--view", help=f"one of {list(VIEWS)} (default {DEFAULT_VIEW})")
+    parser.add_argument("--algo", help=f"ddpg, td3 or maddpg (default {DEFAULT_ALGO})")
+    parser.add_argument("--obs", help="local (24 floats per racket, the default) or full (48)")
+    parser.add_argument("--seed", type=int, help="default 0")
     parser.add_argument(
         "--total-timesteps", type=int, default=None, help="budget (default: the entry's n_timesteps)"
     )
@@ -406,27 +455,47 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--out", default=None, help="run folder (default: runs/<view>-<algo>-<obs>-seed<seed>)"
     )
+    parser.add_argument("--overwrite", action="store_true", help="replace the run that --out holds")
     parser.add_argument(
-        "--resume", default=None, metavar="RUN_DIR", help="continue a run from its checkpoint"
+        "--resume",
+        default=None,
+        metavar="RUN_DIR",
+        help="continue a run from its checkpoint, with its own setup; takes --total-timesteps (a new "
+        "budget), --no-stop and --no-progress-bar",
     )
     parser.add_argument("--no-stop", action="store_true", help="keep training after solving")
-    parser.add_argument("--phase-steps", type=int, default=2_000, help="independent view: steps per phase")
+    parser.add_argument("--phase-steps", type=int, help="independent view: steps per phase (default 2000)")
     parser.add_argument("--no-progress-bar", action="store_true")
     args = parser.parse_args(argv)
-    setup = Setup(
-        args.view,
-        args.algo,
-        args.obs,
-        args.seed,
-        args.config,
-        args.total_timesteps,
-        not args.no_stop,
-        args.phase_steps,
-    )
+    if args.resume is not None:
+        given = [f"--{k.replace('_', '-')}" for k in RESUME_FLAGS if getattr(args, k) is not None]
+        given += ["--overwrite"] if args.overwrite else []
+        if given:
+            parser.error(
+                f"--resume continues {args.resume} with its own setup (run.yml): {', '.join(given)} "
+                "cannot be given; it takes --total-timesteps (a new budget), --no-stop and --no-progress-bar"
+            )
+        setup = Setup(total_timesteps=args.total_timesteps, stop_on_solved=not args.no_stop)
+    else:
+        defaults = Setup()
+        setup = Setup(
+            args.view or defaults.view,
+            args.algo or defaults.algo,
+            args.obs or defaults.obs,
+            defaults.seed if args.seed is None else args.seed,
+            args.config,
+            args.total_timesteps,
+            not args.no_stop,
+            defaults.phase_steps if args.phase_steps is None else args.phase_steps,
+        )
     try:
-        summary = train(setup, args.out, args.resume, progress_bar=not args.no_progress_bar)
+        summary = train(
+            setup, args.out, args.resume, progress_bar=not args.no_progress_bar, overwrite=args.overwrite
+        )
     except ValueError as e:
         sys.exit(f"error: {e}")
+    except KeyboardInterrupt as e:  # stopped and saved (a second signal: stopped at once)
+        sys.exit(128 + getattr(e, "signum", signal.SIGINT))
     print(json.dumps(summary))
 
 

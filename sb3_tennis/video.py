@@ -39,6 +39,14 @@ def load_policy(spec: str, seed: int | None = None) -> Policy:
     return policy
 
 
+def check_video_path(path: str | Path) -> Path:
+    """A GIF path, refused before any play if it is not one."""
+    path = Path(path)
+    if path.suffix.lower() != ".gif":
+        raise ValueError(f"video path {str(path)!r} must end in .gif")
+    return path
+
+
 def record_match(
     path: str | Path,
     policy: Policy | None = None,
@@ -51,9 +59,7 @@ def record_match(
     """Play ``episodes`` episodes with ``policy`` (random if None), write them to the GIF at
     ``path`` and return their scores. ``max_steps`` cuts each episode short (for small GIFs); the
     score is then that of the part played."""
-    path = Path(path)
-    if path.suffix.lower() != ".gif":
-        raise ValueError(f"video path {str(path)!r} must end in .gif")
+    path = check_video_path(path)
     env = env or TennisParallelEnv(render_mode="rgb_array")
     if env.render_mode != "rgb_array":
         raise ValueError(f"the env must have render_mode='rgb_array', got {env.render_mode!r}")

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_tennis import core
 from sb3_tennis.tennis import TennisParallelEnv
@@ -37,3 +38,14 @@ def env():
     e = TennisParallelEnv()
     e.reset(seed=0)
     return e
+
+
+class FailBeforeTraining(BaseCallback):
+    """A callback that raises while ``learn()`` sets up, before the first episode (and before
+    scores.csv exists). A config names it ``tests.conftest.FailBeforeTraining``."""
+
+    def _init_callback(self) -> None:
+        raise RuntimeError("the callback failed before the first episode")
+
+    def _on_step(self) -> bool:
+        return True

@@ -14,6 +14,7 @@ from sb3_tennis.callbacks import ActionNoiseCallback, TennisScoreCallback
 from sb3_tennis.config import parse_expression, read_entry, resolve
 from sb3_tennis.plot import read_scores
 from sb3_tennis.train import ENV_IDS, Setup, algorithms, train, zoo_config_path
+from sb3_tennis.train import main as train_main
 from sb3_tennis.wrappers import FrozenPolicy, SelfPlayCallback, TennisSelfPlayEnv, TennisSharedVecEnv
 
 TINY = dict(learning_starts=50, batch_size=32, buffer_size=2000, policy_kwargs=dict(net_arch=[16]))
@@ -268,3 +269,119 @@ def test_evaluate_plays_the_trained_policies(tmp_path, view):
         assert (tmp_path / "m.gif").stat().st_size > 0
     with pytest.raises(ValueError, match="holds no run"):
         load_court_policy(tmp_path)
+
+
+FUNCTION = "is a builtin_function_or_method, not a subclass of"
+POPEN = [{"subprocess.Popen": {"args": ["touch", "pwned"]}}]
+
+
+@pytest.mark.parametrize(
+    "key, value, message",
+    [
+        (
+            "callback",
+            [{"os.system": {"command": "touch pwned"}}],
+            f"'os.system' {FUNCTION} stable_baselines3's",
+        ),
+        ("callback", "builtins.print", f"'builtins.print' {FUNCTION} stable_baselines3's BaseCallback"),
+        ("callback", ["sb3_tennis.callbacks.CSV_FIELDS"], "'sb3_tennis.callbacks.CSV_FIELDS' is a tuple"),
+        ("env_wrapper", POPEN, "is the class Popen, not a subclass of gymnasium.Wrapper"),
+        ("env_wrapper", "sb3_tennis.callbacks.TennisScoreCallback", "the class TennisScoreCallback, not"),
+        ("replay_buffer_class", "os.system", f"'os.system' {FUNCTION} stable_baselines3's ReplayBuffer"),
+        ("replay_buffer_class", 5, "5 is not a class name"),
+        (
+            "callback",
+            [{"sb3_tennis.callbacks.ActionNoiseCallback": 5}],
+            "the arguments of .* a mapping, got 5",
+        ),
+    ],
+)
+def test_configs_name_classes_of_the_right_kind_only(tmp_path, monkeypatch, key, value, message):
+    monkeypatch.chdir(tmp_path)
+    message = f"{key}: .*{message}"
+    with pytest.raises(ValueError, match=message):
+        resolve({key: value}, DDPG)
+    config = tiny_config(tmp_path, **{key: value})
+    with pytest.raises(SystemExit, match=message):  # through the training command: nothing trains
+        train_main(["--view", "joint", "--config", config, "--out", str(tmp_path / "run")])
+    assert not (tmp_path / "pwned").exists() and not (tmp_path / "run").exists()
+
+
+def test_classes_of_the_right_kind_are_accepted():
+    from stable_baselines3.common.buffers import ReplayBuffer
+
+    hp = resolve(
+        {
+            "callback": ["sb3_tennis.wrappers.selfplay.SelfPlayCallback"],
+            "env_wrapper": [{"gymnasium.wrappers.ClipAction": None}],
+            "replay_buffer_class": "stable_baselines3.common.buffers.ReplayBuffer",
+        },
+        TD3,
+    )
+    assert hp.callbacks == [(SelfPlayCallback, {})] and hp.algo_kwargs["replay_buffer_class"] is ReplayBuffer
+    assert hp.env_wrappers[0][0].__name__ == "ClipAction"
+
+
+@pytest.mark.parametrize(
+    "key, value, message",
+    [
+        ("batch_size", "big", "'big' is not an integer >= 1"),
+        ("batch_size", 32.5, "32.5 is not an integer >= 1"),
+        ("batch_size", 0, "0 is not an integer >= 1"),
+        ("batch_size", True, "True is not an integer >= 1"),
+        ("gamma", "0.99", r"'0.99' is not a number in \[0, 1\]"),
+        ("gamma", 5, r"5 is not a number in \[0, 1\]"),
+        ("learning_rate", "lin_abc", r"'lin_abc' is not a number > 0 or 'lin_<number > 0>'"),
+        ("learning_rate", -0.1, "-0.1 is not a number > 0"),
+        ("tau", 0, r"0 is not a number in \(0, 1\]"),
+        ("buffer_size", 1e6, "1000000.0 is not an integer >= 1"),
+        ("train_freq", [1, "epoch"], r"\[1, 'epoch'\] is not an integer >= 1 or \[n, 'step' \| 'episode'\]"),
+        ("gradient_steps", 0, r"0 is not an integer >= 1, or -1"),
+        ("n_timesteps", "2e6", "'2e6' is not a whole number >= 1"),
+        ("n_envs", 0, "0 is not an integer >= 1"),
+        ("env_kwargs", 5, "5 is not a mapping"),
+        ("policy", "LstmPolicy", r"'LstmPolicy' is not a policy of TD3; expected one of \['MlpPolicy'"),
+        ("policy_kwargs", "dict(net_arch=[-5])", r"net_arch \[-5\] is not a list of layer sizes"),
+        ("policy_kwargs", {"net_arch": [64, "x"]}, r"net_arch \[64, 'x'\] is not a list of layer sizes"),
+        ("policy_kwargs", "dict(net_arch=dict(pi=[64], qf=[0]))", r"net_arch \{'pi': \[64\], 'qf': \[0\]\}"),
+        ("policy_kwargs", {"activation_fn": "nn.ReLU"}, r"activation_fn 'nn.ReLU' is not a torch activation"),
+        ("policy_kwargs", "[64, 64]", r"'\[64, 64\]' is not a mapping"),
+        ("policy_kwargs", "dict(a=os)", r"cannot evaluate 'os'"),
+    ],
+)  # fmt: skip
+def test_config_values_of_the_wrong_type_or_range_are_refused_naming_the_key(tmp_path, key, value, message):
+    message = f"{key}: {message}"
+    with pytest.raises(ValueError, match=message):
+        resolve({key: value}, TD3)
+    with pytest.raises(ValueError, match=message):  # before training: no run folder
+        train(Setup(view="joint", algo="td3", config=tiny_config(tmp_path, **{key: value})), tmp_path / "run")
+    assert not (tmp_path / "run").exists()
+    with pytest.raises(ValueError, match="noise_type 'normal' needs noise_std"):
+        resolve({"noise_type": "normal"}, TD3)
+
+
+def test_an_entry_that_is_not_a_mapping_is_refused(tmp_path):
+    path = tmp_path / "c.yml"
+    path.write_text("key: 5\n")
+    with pytest.raises(
+        ValueError,
+        match=r"entry 'key' of config file .*c.yml' must map hyperparameter names to values, got 5",
+    ):
+        read_entry(f"{path}:key")
+
+
+def test_evaluate_refuses_bad_arguments_before_playing(tmp_path, monkeypatch):
+    from sb3_tennis import evaluate
+
+    out = tmp_path / "run"
+    train(Setup(view="joint", algo="ddpg", config=tiny_config(tmp_path), total_timesteps=100), out,
+          progress_bar=False, verbose=0)  # fmt: skip
+    with pytest.raises(SystemExit, match=r"episodes 0: expected an integer >= 1"):
+        evaluate.main([str(out), "--episodes", "0"])
+    with pytest.raises(SystemExit, match=r"seeds must be non-negative integers, got -1"):
+        evaluate.main([str(out), "--seed", "-1"])
+    monkeypatch.setattr(evaluate, "evaluate", lambda *a, **k: pytest.fail("evaluated before the check"))
+    with pytest.raises(SystemExit, match=r"video path 'x.mp4' must end in .gif"):
+        evaluate.main([str(out), "--video", "x.mp4"])
+    with pytest.raises(SystemExit, match=r"--video-steps 0: expected an integer >= 1"):
+        evaluate.main([str(out), "--video", "m.gif", "--video-steps", "0"])
