@@ -39,6 +39,7 @@ import json
 import math
 import os
 import shutil
+import signal
 import socket
 import sys
 import tempfile
@@ -54,8 +55,9 @@ import optuna
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_tennis.run import Run
 from sb3_tennis.score import ScoreTracker
-from sb3_tennis.train import ENV_IDS, OBS, VIEWS, Setup, algorithms, zoo_config_path
+from sb3_tennis.train import ENV_IDS, OBS, VIEWS, Setup, algorithms, stop_signals, zoo_config_path
 
 OBJECTIVE = "auc-mean100-v1"  # stored with the study: the objective's definition, versioned
 OBJECTIVE_POINTS = 20  # evaluation points over the budget: the objective's resolution
@@ -307,12 +309,13 @@ def run_trial(trial: optuna.Trial, setup: StudySetup, seed: int, folder: Path) -
         except Diverged as d:  # an error of a run gone NaN (e.g. the score callback's): pruned
             trial.set_user_attr("pruned", f"{d} ({type(e).__name__}: {e})")
             raise d from e
+        trial.set_user_attr("error", f"{type(e).__name__}: {e}")
         raise
     finally:
         trial.set_user_attr("timesteps", progress.timesteps)
         trial.set_user_attr("episodes", progress.tracker.episodes)
-        if (run_dir / "scores.csv").exists():
-            shutil.copy(run_dir / "scores.csv", trials / f"{trial.number}.csv")
+        if (scores := Run(run_dir).scores_csv).exists():
+            shutil.copy(scores, trials / f"{trial.number}.csv")
         shutil.rmtree(run_dir, ignore_errors=True)
     value = progress.finish()
     for key in ("solved_at", "best_mean", "env_steps"):
@@ -404,6 +407,13 @@ def open_storage(
                 raise TuneError(f"storage {shown!r}: {str(e).splitlines()[0]}") from e
             time.sleep(1.0 + attempt)
     raise AssertionError("unreachable")
+
+
+def storage_file(spec: str) -> Path | None:
+    """The file of a journal or SQLite storage (None for a database server)."""
+    if "://" not in spec:
+        return Path(spec)
+    return Path(spec.removeprefix("sqlite:///")) if spec.startswith("sqlite:///") else None
 
 
 def shown_storage(spec: str) -> str:
@@ -509,7 +519,8 @@ def trial_line(trial: optuna.trial.FrozenTrial) -> str:
     seconds = trial.duration.total_seconds() if trial.duration else float("nan")
     retry = trial.system_attrs.get("failed_trial")
     note = f" (retry of trial {retry})" if retry is not None else ""
-    why = f" [{trial.user_attrs['pruned']}]" if state == "PRUNED" and "pruned" in trial.user_attrs else ""
+    reason = {"PRUNED": "pruned", "FAIL": "error"}.get(state)
+    why = f" [{trial.user_attrs[reason]}]" if reason in trial.user_attrs else ""
     params = format_params(trial.params)
     return f"trial {trial.number} {state}{note} {value} in {seconds:.1f} s{why}; params {params}"
 
@@ -669,6 +680,12 @@ def check_args(args: argparse.Namespace) -> StudySetup:
             raise TuneError(f"--{flag.replace('_', '-')} {getattr(args, flag)}: must be > 0")
     if args.grace_period is not None and args.grace_period <= 0:
         raise TuneError(f"--grace-period {args.grace_period}: must be > 0")
+    name = args.study_name
+    if name is not None and (not name or Path(name).name != name or name in (".", "..") or "\\" in name):
+        raise TuneError(
+            f"--study-name {name!r}: a study name is also its folder's name under studies/, so one plain "
+            "name (no '/', '\\' or '..')"
+        )
     return StudySetup(args.view, args.algo, args.obs, args.n_timesteps)
 
 
@@ -679,7 +696,14 @@ def tune(argv: list[str] | None = None) -> dict[str, Any]:
     sampler = make_sampler(args.sampler, sampler_seed(args.seed), args.n_startup_trials)
     pruner = make_pruner(args.pruner, args.n_startup_trials)
     name = args.study_name or f"{setup.view}-{setup.algo}-{setup.obs}-{setup.n_timesteps}"
+    if args.n_trials == 0 and (file := storage_file(args.storage)) is not None and not file.is_file():
+        raise TuneError(f"--n-trials 0 reports on an existing study; storage {args.storage!r} does not exist")
     storage = open_storage(args.storage, args.heartbeat_interval, args.grace_period, args.max_retry)
+    if args.n_trials == 0 and name not in (names := optuna.get_all_study_names(storage)):
+        raise TuneError(
+            f"--n-trials 0 reports on an existing study; {shown_storage(args.storage)} has no study "
+            f"{name!r}; it has {sorted(names)}"
+        )
     study = open_study(storage, name, setup, sampler, pruner)
     folder = Path(args.out or f"studies/{name}")
     print(
@@ -698,20 +722,28 @@ def tune(argv: list[str] | None = None) -> dict[str, Any]:
         tqdm.write(trial_line(trial), file=sys.stdout)
         sys.stdout.flush()
 
-    interrupted = False
+    interrupted: str | None = None  # the signal that stopped the study
     if args.n_trials:
-        try:
-            study.optimize(
-                lambda trial: run_trial(trial, setup, args.seed, folder),
-                n_trials=args.n_trials,
-                callbacks=[after_trial],
-                catch=(Exception,),  # a trial that errors is FAIL; the study goes on
-                gc_after_trial=True,
-                show_progress_bar=not args.no_progress_bar,
-            )
-        except KeyboardInterrupt:
-            interrupted = True
-            print("interrupted: the trial in progress is FAIL; the finished ones are in the study")
+        with stop_signals() as stop:  # the first Ctrl-C or SIGTERM stops the trial in progress (FAIL)
+
+            def stop_if_asked(study: optuna.Study, trial: optuna.trial.FrozenTrial) -> None:
+                if stop.signum is not None:
+                    study.stop()
+
+            try:
+                study.optimize(
+                    lambda trial: run_trial(trial, setup, args.seed, folder),
+                    n_trials=args.n_trials,
+                    callbacks=[after_trial, stop_if_asked],
+                    catch=(Exception,),  # a trial that errors is FAIL; the study goes on
+                    gc_after_trial=True,
+                    show_progress_bar=not args.no_progress_bar,
+                )
+            except KeyboardInterrupt as e:
+                stop.signum = getattr(e, "signum", signal.SIGINT)
+            if stop.signum is not None:
+                interrupted = signal.Signals(stop.signum).name
+                print(f"interrupted ({interrupted}): a trial cut short is FAIL; the finished ones are kept")
 
     # one snapshot for both: another worker may finish a trial in between two reads
     snapshot = study.get_trials(deepcopy=False)
@@ -763,6 +795,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     except ValueError as e:  # the training command's own refusals (Setup.check, ...)
         sys.exit(f"error: {e}")
     print(json.dumps(summary), flush=True)
+    if summary["interrupted"]:
+        sys.exit(128 + signal.Signals[summary["interrupted"]])
     return summary
 
 

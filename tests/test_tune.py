@@ -215,7 +215,8 @@ def test_bad_input_fails_fast_naming_the_value(argv, message, tmp_path, monkeypa
 
 def test_a_study_of_another_setup_is_refused_before_training(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    tuning.main(["--study-name", "s", "--view", "shared", "--algo", "td3", "--n-trials", "0", *FAST])
+    made = tuning.StudySetup("shared", "td3", "local", BUDGET)
+    tuning.open_study(tuning.open_storage(tuning.DEFAULT_STORAGE), "s", made)  # as a first run makes it
     with pytest.raises(SystemExit) as e:
         tuning.main(["--study-name", "s", "--view", "joint", "--algo", "ddpg", "--n-trials", "1", *FAST])
     assert (
@@ -361,3 +362,67 @@ def test_a_killed_workers_trial_fails_and_is_retried_by_the_survivor(pg_study, t
     for number, value in done_before.items():  # no finished trial lost
         assert trials[number].state == TrialState.COMPLETE and trials[number].value == value
     assert not [t for t in trials if t.state in (TrialState.RUNNING, TrialState.WAITING)]
+
+
+@pytest.mark.parametrize("name", ["../../x", "a/b", "..", "."])
+def test_a_study_name_is_one_folder_name(name, tmp_path, monkeypatch):
+    (tmp_path / "cwd").mkdir()
+    monkeypatch.chdir(tmp_path / "cwd")
+    with pytest.raises(
+        SystemExit, match=r"--study-name .*: a study name is also its folder's name under studies/"
+    ):
+        tuning.main(["--study-name", name, "--n-trials", "1", *FAST])
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["cwd"]  # nothing written, in studies/ or above
+
+
+def test_report_only_needs_an_existing_study(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(
+        SystemExit, match=r"--n-trials 0 reports on an existing study; storage 'studies/journal.log'"
+    ):
+        tuning.main(["--study-name", "s", "--n-trials", "0", *FAST])
+    assert not (tmp_path / "studies").exists()
+    storage = tuning.open_storage(tuning.DEFAULT_STORAGE)
+    tuning.open_study(storage, "shared-td3-local-300", tuning.StudySetup("shared", "td3", "local", BUDGET))
+    with pytest.raises(
+        SystemExit, match=r"has no study 'shared-td3-local-30'; it has \['shared-td3-local-300'\]"
+    ):
+        tuning.main(["--study-name", "shared-td3-local-30", "--n-trials", "0", *FAST])  # a typo
+    assert optuna.get_all_study_names(storage) == ["shared-td3-local-300"]  # none made by the typo
+    assert tuning.main(["--n-trials", "0", *FAST])["trials"] == 0  # the study itself: reported
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupted_study_exits_with_the_signals_code(signum, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+
+    def signalled_trial(trial, setup, seed, folder):
+        os.kill(os.getpid(), signum)  # as if during training: asked to stop, the trial ends
+        return 0.0
+
+    monkeypatch.setattr(tuning, "run_trial", signalled_trial)
+    with pytest.raises(SystemExit) as e:
+        tuning.main(["--n-trials", "5", *FAST])
+    assert e.value.code == 128 + signum
+    out = capsys.readouterr().out
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert summary["interrupted"] == signal.Signals(signum).name and summary["ran"] == [0]  # no more trials
+    assert f"interrupted ({signal.Signals(signum).name})" in out
+
+
+def test_a_trial_that_fails_before_its_first_episode_shows_the_real_error(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    sample = tuning.SAMPLE_PARAMS["td3"]
+
+    def sample_and_fail(trial, view):
+        params = sample(trial, view)
+        params["callback"].append("tests.conftest.FailBeforeTraining")
+        return params
+
+    monkeypatch.setitem(tuning.SAMPLE_PARAMS, "td3", sample_and_fail)
+    summary = tuning.main(["--n-trials", "1", "--pruner", "none", *FAST])
+    (trial,) = load(tmp_path, summary).trials
+    assert trial.state == TrialState.FAIL
+    assert trial.user_attrs["error"] == "RuntimeError: the callback failed before the first episode"
+    line = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("trial 0 FAIL"))
+    assert "[RuntimeError: the callback failed before the first episode]" in line
