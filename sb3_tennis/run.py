@@ -116,7 +116,8 @@ class Run:
             state = self.checkpoint_state()
             if state is None:
                 return "a run without a checkpoint"
-            kind = "a trained run" if all(p.is_file() for p in self.models()) else "an unfinished run"
+            trained = sum(state["timesteps"]) > 0 and all(p.is_file() for p in self.models())
+            kind = "a trained run" if trained else "an unfinished run"
             tracker = ScoreTracker()
             if self.scores_csv.is_file():
                 with open(self.scores_csv, newline="") as f:
@@ -129,6 +130,8 @@ class Run:
 
     def refuse_if_taken(self, overwrite: bool = False) -> None:
         """Refuse a folder that holds a run for a new one, unless ``overwrite``."""
+        if self.dir.exists() and not self.dir.is_dir():
+            raise ValueError(f"run folder {str(self.dir)!r} is a file, not a folder")
         if self.holds_run() and not overwrite:
             raise ValueError(
                 f"run folder {str(self.dir)!r} already holds {self.describe()}: continue it with "
@@ -308,15 +311,13 @@ class Run:
                 f"recorded {episodes}: the file was cut or replaced since"
             )
         if rest:
-            self._set_aside(rest, header=(kept or rest)[:1])
+            self._set_aside(rest, header=kept[:1])
             atomic_write(self.scores_csv, b"".join(kept))
         return scores
 
     def _set_aside(self, rows: list[bytes], header: list[bytes]) -> None:
         """Append whole rows (a row cut short by a kill is none) to scores.dropped.csv, on disk."""
         lines = [line for line in rows if line.endswith(b"\n")]
-        if lines[:1] == header:
-            lines = lines[1:]
         if not lines:
             return
         new = not self.dropped_csv.exists()

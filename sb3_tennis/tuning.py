@@ -671,7 +671,7 @@ def check_args(args: argparse.Namespace) -> StudySetup:
             f"algo {args.algo!r} has no search space yet "
             f"(sb3_tennis.tuning.SAMPLE_PARAMS has {list(SAMPLE_PARAMS)})"
         )
-    Setup(args.view, args.algo, args.obs).check()
+    Setup(args.view, args.algo, args.obs, args.seed).check()
     for flag in ("n_trials", "n_startup_trials", "max_retry"):
         if getattr(args, flag) < 0:
             raise TuneError(f"--{flag.replace('_', '-')} {getattr(args, flag)}: must be >= 0")

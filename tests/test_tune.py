@@ -193,6 +193,7 @@ def test_every_search_space_gives_entries_that_build_a_model(algo, view, tmp_pat
             "unknown pruner 'sometimes'; expected one of ['median', 'hyperband', 'none']",
         ),
         (["--n-timesteps", "0"], "--n-timesteps 0: must be > 0"),
+        (["--seed", "-1"], "seed -1: expected an integer >= 0"),
         (["--storage", "foo://host/db"], "storage URL 'foo://host/db': unsupported scheme 'foo'"),
         (["--storage", "postgresql://u@host:port/db"], "malformed storage URL 'postgresql://u@host:port/db'"),
         (["--storage", "sqlite:///no/such/folder/x.db"], "folder 'no/such/folder' does not exist"),
