@@ -105,7 +105,7 @@ def import_class(name: Any, key: str) -> type:
         raise ValueError(f"{key}: {e}") from e
     if not (isinstance(obj, type) and issubclass(obj, base)):
         what = f"the class {obj.__name__}" if isinstance(obj, type) else f"a {type(obj).__name__}"
-        raise ValueError(f"{key}: {name!r} is {what}, not {kind}; {key} takes {kind} only")
+        raise ValueError(f"{key}: {name!r} is {what}, not {kind}")
     return obj
 
 
