@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_tennis import core
 from sb3_tennis.tennis import TennisParallelEnv
@@ -60,3 +61,14 @@ def tiny_runs(tmp_path_factory):
         setup.config, setup.total_timesteps = f"{root / 'tiny.yml'}:tiny", 300
         train(setup, root / name, progress_bar=False, verbose=0)
     return {name: root / name for name in setups}
+
+
+class FailBeforeTraining(BaseCallback):
+    """A callback that raises while ``learn()`` sets up, before the first episode (and before
+    scores.csv exists). A config names it ``tests.conftest.FailBeforeTraining``."""
+
+    def _init_callback(self) -> None:
+        raise RuntimeError("the callback failed before the first episode")
+
+    def _on_step(self) -> bool:
+        return True
