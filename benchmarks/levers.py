@@ -97,6 +97,9 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "course-2courts": course(env_kwargs={"n_courts": 2}),
     "course-8courts": course(env_kwargs={"n_courts": 8}),
     "course-b256": course(batch_size=256),
+    # the shipped TD3 entry of the shared view on one court: 4 updates per court step, not 0.5
+    "td3-1court": {"algo": "td3", "env_kwargs": {"n_courts": 1}},
+    "course-episode400": course(callback=[*noise(**COURSE_NOISE), per_episode(400, max_per_step=64)]),
     "maddpg-course": {"view": "joint", "algo": "maddpg", "entry": "maddpg:course"},
     "course-td3": course(algo="td3"),  # TD3's three refinements on top, then each one removed:
     "course-td3-no-smoothing": course(algo="td3", target_policy_noise=0.0),
