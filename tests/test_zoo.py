@@ -145,7 +145,7 @@ def test_project_loader_and_rl_zoo3_read_every_entry_alike(algo, name):
     assert len(ours["callbacks"]) == len(specs)
     for (cls, state), spec in zip(ours["callbacks"], specs):
         name, kwargs = next(iter(spec.items())) if isinstance(spec, dict) else (spec, {})
-        assert f"{cls.__module__}.{cls.__name__}" == name
+        assert rl_zoo3.utils.get_class_by_name(name) is cls  # the config's dotted name names the class
         assert {k: state[k] for k in kwargs or {}} == (kwargs or {})
 
 

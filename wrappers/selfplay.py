@@ -1,16 +1,19 @@
-"""One racket learns, the other is a frozen opponent: self-play views, opponent pools, snapshots."""
+"""One racket learns, the other is a frozen opponent: the self-play view and its opponent pool.
+
+This module imports neither torch nor SB3 (``gym.make("sb3_tennis/TennisSelfPlay-v0")`` needs
+neither): an opponent given as an SB3 model, a saved model or ``"pretrained:NAME"`` is loaded
+through :mod:`sb3_tennis.wrappers.snapshots`, which does. ``FrozenPolicy`` and
+``SelfPlayCallback`` are importable from here too (from that module, when first asked for).
+"""
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_tennis import pretrained
 from sb3_tennis.tennis import AGENTS
@@ -20,45 +23,19 @@ from sb3_tennis.wrappers.court_env import CourtEnv
 Opponent = Callable[[np.ndarray], np.ndarray]  # its own observation -> its (2,) action
 SIDES = ("alternate", "random", *AGENTS)
 SAMPLING = ("latest", "uniform", "mix")
+# The names this module hands out from sb3_tennis.wrappers.snapshots (torch and SB3), on first use
+SNAPSHOT_NAMES = ("FrozenPolicy", "SelfPlayCallback")
+
+if TYPE_CHECKING:
+    from sb3_tennis.wrappers.snapshots import FrozenPolicy, SelfPlayCallback  # noqa: F401
 
 
-class FrozenPolicy:
-    """A frozen copy of an SB3 policy, acting deterministically: its parameters never change,
-    whatever the model it was copied from does next."""
+def __getattr__(name: str) -> Any:
+    if name in SNAPSHOT_NAMES:
+        from sb3_tennis.wrappers import snapshots
 
-    def __init__(self, policy: Any) -> None:
-        self.policy = copy.deepcopy(policy).to("cpu")
-        self.policy.set_training_mode(False)
-        for p in self.policy.parameters():
-            p.requires_grad_(False)
-        self.observation_space = self.policy.observation_space
-        self.action_space = self.policy.action_space
-
-    @classmethod
-    def from_model(cls, model: Any) -> FrozenPolicy:
-        return cls(model.policy)
-
-    @classmethod
-    def load(cls, path: str | Path) -> FrozenPolicy:
-        """The policy of a model saved with SB3's ``save`` (any algorithm)."""
-        from stable_baselines3.common.save_util import load_from_zip_file
-
-        try:
-            data, params, _ = load_from_zip_file(path, device="cpu")
-            policy = data["policy_class"](
-                data["observation_space"],
-                data["action_space"],
-                lambda _: 0.0,
-                **data.get("policy_kwargs", {}),
-            )
-            policy.load_state_dict(params["policy"])
-        except Exception as e:  # a missing, truncated or foreign file
-            raise ValueError(f"cannot load an SB3 policy from {str(path)!r}: {e}") from e
-        return cls(policy)
-
-    @th.no_grad()
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        return self.policy.predict(obs, deterministic=True)[0]
+        return getattr(snapshots, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class OpponentPool:
@@ -100,8 +77,12 @@ def as_opponent(opponent: Any, obs_dim: int) -> Opponent:
     a callable, checked against the view's spaces."""
     name = f"{str(opponent)!r} " if isinstance(opponent, (str, Path)) else ""
     if isinstance(opponent, (str, Path)):
+        from sb3_tennis.wrappers.snapshots import FrozenPolicy
+
         opponent = FrozenPolicy.load(pretrained.resolve(opponent))
     elif hasattr(opponent, "policy") and hasattr(opponent, "predict"):  # an SB3 model
+        from sb3_tennis.wrappers.snapshots import FrozenPolicy
+
         opponent = FrozenPolicy.from_model(opponent)
     if not callable(opponent):
         raise ValueError(f"opponent {opponent!r} is neither an SB3 model, a model path nor a callable")
@@ -204,29 +185,3 @@ class TennisSelfPlayEnv(CourtEnv):
         self._obs = agent_observations(obs, self.obs_mode)
         info["side"] = AGENTS[self.side]
         return self._obs[self.side].copy(), float(rewards[self.side]), terminated, truncated, info
-
-
-class SelfPlayCallback(BaseCallback):
-    """Every ``every`` steps, put a frozen snapshot of the learner into the pool of each
-    self-play env (``env_method("add_opponent", ...)``), so that it plays its past selves.
-
-    Name it in a zoo config as ``callback: - sb3_tennis.wrappers.selfplay.SelfPlayCallback:
-    {every: 5000}``. ``snapshots`` counts the snapshots taken.
-    """
-
-    def __init__(self, every: int = 10_000, verbose: int = 0) -> None:
-        super().__init__(verbose)
-        if int(every) != every or every < 1:
-            raise ValueError(f"every must be a positive integer, got {every!r}")
-        self.every = int(every)
-        self.snapshots = 0
-        self._next = self.every
-
-    def _on_step(self) -> bool:
-        if self.num_timesteps >= self._next:
-            self._next += self.every
-            self.snapshots += 1
-            self.training_env.env_method("add_opponent", FrozenPolicy.from_model(self.model))
-            if self.verbose:
-                print(f"self-play: snapshot {self.snapshots} at step {self.num_timesteps}")
-        return True
