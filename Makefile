@@ -9,7 +9,7 @@ RUN ?= runs/default
 # DDPG self-play on the self-play view, the TennisSelfPlay-v0 entry of zoo_configs/ddpg.yml.
 SETUP ?= --view selfplay --algo ddpg
 
-.PHONY: setup train demo test lint format bench clean
+.PHONY: setup train demo test test-quick lint format bench clean
 
 setup: $(STAMP)
 
@@ -33,6 +33,9 @@ test: $(STAMP)  ## lint, then the test suite
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/python -m pytest -q
+
+test-quick: $(STAMP)  ## the tests not marked slow: the quick loop while editing
+	$(BIN)/python -m pytest -q -m "not slow"
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

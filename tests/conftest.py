@@ -1,3 +1,5 @@
+import os
+
 import numpy as np
 import pytest
 
@@ -30,6 +32,19 @@ def park_rackets(env, **kw):
 def act(a_b=(0.0, 0.0), a_a=(0.0, 0.0)):
     """Action dict: racket B (player_0) and racket A (player_1)."""
     return {"player_0": np.array(a_b, np.float32), "player_1": np.array(a_a, np.float32)}
+
+
+def in_ci() -> bool:
+    """CI sets ``CI`` (``CI=true``), and provides the services the tests need."""
+    return os.environ.get("CI", "").lower() not in ("", "0", "false")
+
+
+def service_missing(message: str) -> None:
+    """A test's external service (a database server) is unreachable: skip the test with the
+    reason, except in CI, which provides the service, where the test fails."""
+    if in_ci():
+        pytest.fail(f"{message} (CI must provide it: .ci/run starts it)")
+    pytest.skip(f"{message} (skipped outside CI)")
 
 
 @pytest.fixture

@@ -33,6 +33,7 @@ def model_files(folder, view):
     return [Run.model_file(folder, name) for name in names]
 
 
+@pytest.mark.slow
 def test_smoke_trains_every_setup_and_writes_the_csv(smoke):
     out, _ = smoke
     with open(out / "runs.csv") as f:
@@ -67,6 +68,7 @@ def test_smoke_trains_every_setup_and_writes_the_csv(smoke):
     assert seed_report["tau"] == 0.001 and seed_report["learning_rate"] == 1e-4
 
 
+@pytest.mark.slow
 def test_smoke_writes_valid_plots_and_a_table_that_parses(smoke):
     out, printed = smoke
     for name in ("learning_curves.png", "episodes_to_solve.png"):
@@ -83,6 +85,7 @@ def test_smoke_writes_valid_plots_and_a_table_that_parses(smoke):
     )
 
 
+@pytest.mark.slow
 def test_running_again_skips_finished_runs(smoke, monkeypatch):
     out, _ = smoke
     files = [
@@ -172,6 +175,7 @@ def test_a_time_cap_stops_a_run_after_its_first_step(tmp_path):
     assert row["status"] == "capped" and row["timesteps"] == 8 and row["cap_seconds"] == 0.0
 
 
+@pytest.mark.slow
 def test_the_wall_clock_adds_up_over_the_independent_views_phases(smoke):
     out, _ = smoke
     lines = (out / "independent-td3" / "seed0" / "scores.csv").read_text().splitlines()[1:]
@@ -343,6 +347,7 @@ def test_publish_replaces_the_readme_table_and_keeps_the_rest(tmp_path):
     assert readme.read_text() == "# no markers\n"
 
 
+@pytest.mark.slow
 def test_publish_refuses_a_smoke_benchmark(smoke):
     with pytest.raises(SystemExit, match="holds no full benchmark .*smoke"):
         cs.main(["--publish", "--out", str(smoke[0])])
@@ -358,6 +363,7 @@ def test_plots_of_solved_and_unsolved_runs(tmp_path):
             image.verify()
 
 
+@pytest.mark.slow
 def test_command_line_refuses_bad_selections(tmp_path, capsys, smoke):
     for argv, match in [
         (["--run", "joint-td3"], "--run NAME and --seed S go together"),

@@ -61,6 +61,7 @@ def test_learn_save_load_round_trip(tmp_path, algo, view, obs):
     assert loaded.num_timesteps > model.num_timesteps
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algo", ["crossq", "tqc"])
 def test_sb3_contrib_algorithms_train_on_the_shared_view_from_their_entry(tmp_path, algo):
     entry = read_entry(zoo_config_path(algo), ENV_IDS["shared"])[1]
@@ -195,7 +196,10 @@ def tiny_config(tmp_path, file="tiny.yml", **extra):
     return f"{path}:tiny"
 
 
-@pytest.mark.parametrize("view", ["shared", "selfplay", "independent", "joint"])
+@pytest.mark.parametrize(
+    "view",
+    ["shared", *(pytest.param(v, marks=pytest.mark.slow) for v in ("selfplay", "independent", "joint"))],
+)
 def test_training_command_writes_every_file_and_resumes(tmp_path, view):
     out = tmp_path / "run"
     setup = Setup(view=view, algo="td3", config=tiny_config(tmp_path), total_timesteps=400, phase_steps=100)
@@ -216,6 +220,7 @@ def test_training_command_writes_every_file_and_resumes(tmp_path, view):
     assert cols["steps"] == sorted(cols["steps"])  # the step count continues
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("view", ["shared", "selfplay"])
 def test_a_resumed_run_is_deterministic_from_its_checkpoint(tmp_path, view):
     setup = Setup(view=view, algo="ddpg", config=tiny_config(tmp_path), total_timesteps=400)

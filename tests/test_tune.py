@@ -1,7 +1,7 @@
 """tune.py: Optuna studies on the embedded journal and on the CI's PostgreSQL, bad input, the export.
 
-The PostgreSQL tests need the server that CI runs on 127.0.0.1:5432 (``.ci/run`` starts it); they
-fail, not skip, without it. ``TUNE_TEST_POSTGRES`` overrides the URL.
+The PostgreSQL tests need a server on 127.0.0.1:5432 (``.ci/run`` starts CI's); without one they
+skip, except in CI (``CI`` set), where they fail. ``TUNE_TEST_POSTGRES`` overrides the URL.
 """
 
 import csv
@@ -28,6 +28,8 @@ from sb3_tennis.callbacks import ActionNoiseCallback
 from sb3_tennis.config import accepted_keys, read_entry, resolve
 from sb3_tennis.train import ENV_IDS, VIEWS, algorithms, make_env
 from sb3_tennis.train import main as train_main
+
+from .conftest import service_missing
 
 ROOT = Path(__file__).resolve().parents[1]
 PG_URL = os.environ.get("TUNE_TEST_POSTGRES", "postgresql://postgres@127.0.0.1:5432/test")
@@ -69,6 +71,7 @@ def load(folder, summary):
     return optuna.load_study(study_name=summary["study"], storage=storage)
 
 
+@pytest.mark.slow
 def test_tiny_study_reports_its_objective_writes_plots_and_export(tiny_study):
     folder, summary = tiny_study
     assert summary["study"] == f"shared-td3-local-{BUDGET}" and summary["ran"] == [0, 1]
@@ -102,6 +105,7 @@ def test_tiny_study_reports_its_objective_writes_plots_and_export(tiny_study):
     assert (folder / "tuned.yml").is_file()
 
 
+@pytest.mark.slow
 def test_running_again_adds_trials_to_the_same_study(tiny_study, capsys, monkeypatch):
     folder, first = tiny_study
     monkeypatch.chdir(folder)
@@ -114,6 +118,7 @@ def test_running_again_adds_trials_to_the_same_study(tiny_study, capsys, monkeyp
     assert study.trials[first["best"]["number"]].value == first["best"]["value"]
 
 
+@pytest.mark.slow
 def test_exported_entry_loads_in_the_config_loader_and_trains(tiny_study, tmp_path, capsys, monkeypatch):
     folder, summary = tiny_study
     export = folder / "tuned.yml"
@@ -236,6 +241,7 @@ def test_a_study_of_another_setup_is_refused_before_training(tmp_path, monkeypat
     assert study.trials == [] and not (tmp_path / "studies" / "s" / "trials").exists()
 
 
+@pytest.mark.slow
 def test_a_diverging_run_is_a_pruned_trial_and_the_study_goes_on(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     sample = tuning.SAMPLE_PARAMS["td3"]
@@ -268,11 +274,12 @@ def test_the_pruner_stops_a_trial_during_training(tmp_path, monkeypatch):
 
 @pytest.fixture
 def pg_study():
-    """A fresh study name on the real PostgreSQL; deleted afterwards. Fails if it is unreachable."""
+    """A fresh study name on the real PostgreSQL; deleted afterwards. Skips if it is unreachable
+    (fails in CI)."""
     try:
         tuning.open_storage(PG_URL)  # creates Optuna's tables, before workers race to
     except tuning.TuneError as e:
-        pytest.fail(f"PostgreSQL is needed for this test (CI starts it in .ci/run): {e}")
+        service_missing(f"no PostgreSQL server reachable at {PG_URL}: {e}")
     name = f"test-tune-{uuid.uuid4().hex[:10]}"
     storage = tuning.open_storage(PG_URL)
     yield name, storage
@@ -301,6 +308,7 @@ def pg_trials(name, storage):
         return []
 
 
+@pytest.mark.slow
 def test_two_workers_share_one_postgres_study(pg_study, tmp_path):
     pg_study, storage = pg_study
     procs = [worker(pg_study, tmp_path, 2), worker(pg_study, tmp_path, 2)]
@@ -323,6 +331,7 @@ def test_two_workers_share_one_postgres_study(pg_study, tmp_path):
     assert last["best"]["number"] == max(trials, key=lambda t: t.value).number
 
 
+@pytest.mark.slow
 def test_a_killed_workers_trial_fails_and_is_retried_by_the_survivor(pg_study, tmp_path):
     pg_study, storage = pg_study
     heartbeat = ["--heartbeat-interval", "1", "--grace-period", "2"]

@@ -28,12 +28,24 @@ PARAMS = ["-params", *(f"{k}:{v}" for k, v in OVERRIDES.items())]
 FAST = ["--seed", "0", "--num-threads", "1", "--verbose", "0"]
 
 
-def zoo_entries():
+def zoo_entries(mark_slow=False):
+    """(algo, entry name) of every zoo config entry; with ``mark_slow``, those slow to train are
+    marked slow: entries keyed by name, the independent view's (two learners) and sb3-contrib's
+    (each of these took 2-10 s, the others 0.5-2 s)."""
     return [
-        pytest.param(path.stem, name, id=f"{path.stem}:{name}")
+        pytest.param(
+            path.stem,
+            name,
+            id=f"{path.stem}:{name}",
+            marks=[pytest.mark.slow] if mark_slow and slow_to_train(path.stem, name) else [],
+        )
         for path in sorted(ZOO_DIR.glob("*.yml"))
         for name in yaml.safe_load(path.read_text())
     ]
+
+
+def slow_to_train(algo, name):
+    return name not in VIEW_OF or name == ENV_IDS["independent"] or algo in ("crossq", "tqc")
 
 
 def env_of(algo, name):
@@ -84,7 +96,7 @@ def check_model(path, algo, env_id, entry, timesteps=300):
     assert np.allclose(single, actions[0], atol=1e-6)
 
 
-@pytest.mark.parametrize("algo, name", zoo_entries())
+@pytest.mark.parametrize("algo, name", zoo_entries(mark_slow=True))
 def test_every_entry_trains_saves_and_replays_through_rl_zoo3(tmp_path, monkeypatch, capsys, algo, name):
     env_id, entry = env_of(algo, name), entry_of(algo, name)
     if env_id == ENV_IDS["independent"]:  # two learners: the project's command, on the same entry
@@ -232,7 +244,8 @@ def frames(video):
     return iio.imread(video)
 
 
-@pytest.mark.parametrize("view", ["shared", "joint"])
+# joint: a subprocess, a fresh interpreter to start
+@pytest.mark.parametrize("view", ["shared", pytest.param("joint", marks=pytest.mark.slow)])
 def test_record_video_writes_the_match(tmp_path, monkeypatch, view):
     env_id = ENV_IDS[view]
     argv = ["--algo", "td3", "--env", env_id, "-n", "300", *PARAMS, "-f", str(tmp_path), *FAST]
