@@ -7,7 +7,9 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
-from pettingzoo import ParallelEnv
+from pettingzoo import AECEnv, ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
 from sb3_tennis.core import OBS_SIZE, TennisCourts
 
@@ -80,7 +82,9 @@ class TennisParallelEnv(ParallelEnv):
     - Truncation: on the ``max_cycles``-th step (1001 in the build: 5,000 physics steps).
 
     ## Arguments
-    ``tennis_v0.parallel_env(render_mode=None, max_cycles=1001, observe_ball_velocity=False)``
+    ``tennis_v0.parallel_env(render_mode=None, max_cycles=1001, observe_ball_velocity=False)``; the
+    same arguments give the AEC env, ``tennis_v0.env(...)`` (``tennis_v0.raw_env(...)`` without
+    PettingZoo's ``OrderEnforcingWrapper``).
 
     - ``render_mode``: None, ``"rgb_array"`` (a frame of the court with the running scores) or
       ``"human"`` (a matplotlib window; needs a display).
@@ -229,11 +233,11 @@ def parallel_env(**kwargs: Any) -> TennisParallelEnv:
     return TennisParallelEnv(**kwargs)
 
 
-raw_env = parallel_env
+def raw_env(**kwargs: Any) -> AECEnv:
+    """PettingZoo AEC Tennis, unwrapped: the parallel env through ``parallel_to_aec_wrapper``."""
+    return parallel_to_aec_wrapper(parallel_env(**kwargs))
 
 
-def env(**kwargs: Any):
-    """PettingZoo AEC Tennis: the parallel env through ``parallel_to_aec``."""
-    from pettingzoo.utils.conversions import parallel_to_aec
-
-    return parallel_to_aec(parallel_env(**kwargs))
+def env(**kwargs: Any) -> AECEnv:
+    """PettingZoo AEC Tennis: :func:`raw_env` in PettingZoo's ``OrderEnforcingWrapper``."""
+    return OrderEnforcingWrapper(raw_env(**kwargs))

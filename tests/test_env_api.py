@@ -2,7 +2,9 @@
 
 import numpy as np
 import pytest
+from pettingzoo import AECEnv
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
+from pettingzoo.utils import BaseWrapper, OrderEnforcingWrapper, aec_to_parallel
 
 from sb3_tennis import TennisCourts, core, tennis_v0
 from sb3_tennis.tennis import AGENTS, TennisParallelEnv
@@ -20,6 +22,22 @@ def test_parallel_seed():
 
 def test_aec_api():
     api_test(tennis_v0.env(), num_cycles=200)
+    api_test(tennis_v0.raw_env(), num_cycles=50)
+
+
+def test_factories_follow_pettingzoo():
+    """raw_env: the unwrapped AEC env; env: raw_env in OrderEnforcingWrapper; parallel_env: the
+    parallel env, which aec_to_parallel gives back from env."""
+    raw = tennis_v0.raw_env(max_cycles=7)
+    assert isinstance(raw, AECEnv) and not isinstance(raw, BaseWrapper)
+    wrapped = tennis_v0.env(max_cycles=7)
+    assert isinstance(wrapped, OrderEnforcingWrapper) and type(wrapped.env) is type(raw)
+    assert isinstance(tennis_v0.parallel_env(), TennisParallelEnv)
+    par = aec_to_parallel(wrapped)
+    assert isinstance(par, TennisParallelEnv) and par.max_cycles == 7
+    assert raw.unwrapped.max_cycles == 7 and raw.metadata["name"] == "tennis_v0"
+    raw.reset(seed=3)
+    assert raw.agent_selection == "player_0" and raw.agents == list(AGENTS)
 
 
 def test_spaces_and_agents():
