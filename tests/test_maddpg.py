@@ -1,5 +1,7 @@
 """MADDPG: decentralised actors, centralised critics on per-agent rewards, SB3 contracts."""
 
+import inspect
+
 import numpy as np
 import pytest
 import torch as th
@@ -178,3 +180,10 @@ def test_bad_input_is_refused(tmp_path, joint):
     (tmp_path / "junk.zip").write_bytes(b"junk")
     with pytest.raises(ValueError, match="junk.zip"):
         MADDPG.load(tmp_path / "junk.zip")
+
+
+def test_every_constructor_argument_is_documented_as_sb3_does():
+    arguments = [name for name in inspect.signature(MADDPG.__init__).parameters if name != "self"]
+    assert [name for name in arguments if f":param {name}:" not in MADDPG.__doc__] == []
+    assert "ClassVar" in MADDPG.__annotations__["policy_aliases"]
+    assert MADDPG.policy_aliases == {"MlpPolicy": MADDPGPolicy}

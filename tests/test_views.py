@@ -1,5 +1,7 @@
 """The single-agent views agree with the environment, row by row."""
 
+import inspect
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -188,3 +190,15 @@ def test_bad_view_arguments():
         env = TennisJointEnv()
         env.reset(seed=0)
         env.step(np.zeros(2))
+
+
+@pytest.mark.parametrize("env_class", [TennisJointEnv, TennisSelfPlayEnv, TennisParallelEnv])
+def test_docstrings_follow_the_gymnasium_template(env_class):
+    doc = inspect.getdoc(env_class)
+    sections = ["Description", "Action Space", "Observation Space", "Rewards", "Starting State"]
+    sections += ["Episode End", "Arguments", "Version History"]
+    positions = [doc.find(f"## {section}\n") for section in sections]
+    assert -1 not in positions and positions == sorted(positions), dict(zip(sections, positions))
+    arguments = doc[doc.index("## Arguments") : doc.index("## Version History")]
+    for name in inspect.signature(env_class.__init__).parameters:
+        assert name == "self" or f"{name}=" in arguments, name

@@ -98,21 +98,73 @@ def as_opponent(opponent: Any, obs_dim: int) -> Opponent:
 
 
 class TennisSelfPlayEnv(CourtEnv):
-    """Self-play: a Gymnasium env for one racket; the other is driven by a frozen opponent.
+    """Self-play: a Gymnasium env for one racket of Tennis; the other is driven by a frozen opponent.
 
-    - Observation: the learner's racket's 24 floats in its mirrored frame (48 with ``obs="full"``:
-      own, then the other racket's in this racket's frame). Action: its 2 floats. Reward: its own.
-    - ``side``: which racket learns: ``"alternate"`` (player_0, player_1, ... per episode, the
-      default: one model learns to play both sides), ``"random"``, or a fixed ``"player_0"`` /
-      ``"player_1"``. ``info["side"]`` names it.
-    - The opponent, drawn from the pool once per episode (:class:`OpponentPool`): an SB3 model,
-      a saved model's path, ``"pretrained:NAME"`` (a policy shipped in the package) or any callable
-      ``obs -> action`` given as ``opponent`` goes in first;
-      :class:`SelfPlayCallback` adds snapshots of the learner. With an empty pool the opponent is a
-      uniformly random racket (so ``gym.make`` and rl_zoo3 can create this env with no arguments).
-    - On the last step ``info`` holds the episode's Tennis score (max over both rackets).
+    ## Description
+    The court of :class:`sb3_tennis.tennis.TennisParallelEnv`, seen by one agent, the learner. The
+    other racket is played by an opponent drawn once per episode from a pool (:class:`OpponentPool`):
+    whatever was given as ``opponent``, then the snapshots of the learner that
+    :class:`SelfPlayCallback` adds while it trains. With an empty pool the opponent is a uniformly
+    random racket, so ``gym.make`` and rl_zoo3 create this env with no arguments. Which racket
+    learns is the ``side`` rule's choice; by default the sides alternate per episode, so that one
+    model learns to play both.
 
-    Registered as ``sb3_tennis/TennisSelfPlay-v0``; its arguments are ``gym.make`` kwargs.
+    ## Action Space
+    ``Box(-1, 1, (2,), float32)``: the learner's racket's action in its own mirrored frame, as one
+    agent's of the PettingZoo env (index 0: move, +1 = towards the net; index 1: jump if above 0.5).
+    Finite values outside [-1, 1] are clamped; a non-finite action raises ``ValueError``.
+
+    ## Observation Space
+    ``Box(-inf, inf, (24,), float32)``; with ``obs="full"``, ``Box(-inf, inf, (48,), float32)``.
+
+    | slots | value |
+    |---|---|
+    | 0-23 | the learner's racket's 24, in its mirrored frame |
+    | 24-47 | with ``obs="full"`` only: the opponent's 24, in the learner's frame |
+
+    The 24 are the PettingZoo env's: 3 stacked frames of (racket x, y, vx, vy, ball x, y, then the
+    racket's velocity again, or the ball's with ``observe_ball_velocity=True``).
+
+    ## Rewards
+    The learner's own reward under the PettingZoo env's rules: +0.1 for playing the ball over the net,
+    -0.01 for dropping it or hitting it out (the details in ``TennisParallelEnv``'s Rewards).
+
+    ## Starting State
+    A new serve, as in the PettingZoo env. ``reset`` then picks the learner's side and draws the
+    opponent; ``info["side"]`` (on every ``reset`` and ``step``) names the learner's agent,
+    ``"player_0"`` or ``"player_1"``.
+
+    ## Episode End
+    - Termination: the ball touches a floor, a wall or the net.
+    - Truncation: on the ``max_cycles``-th step (the env's own limit; no ``TimeLimit`` wrapper).
+
+    On the last step ``info`` holds the episode's Tennis score (``episode_score``, the maximum over
+    both rackets' returns), ``episode_returns`` (player_0, player_1) and ``episode_length``.
+
+    ## Arguments
+    ``gym.make("sb3_tennis/TennisSelfPlay-v0", opponent=None, side="alternate", obs="local",
+    pool_size=20, sampling="mix", latest_prob=0.5, max_cycles=1001, observe_ball_velocity=False,
+    render_mode=None)``
+
+    - ``opponent``: the pool's first opponent: an SB3 model, a saved model's ``.zip`` path,
+      ``"pretrained:NAME"`` (a policy shipped in the package, :mod:`sb3_tennis.pretrained`) or any
+      callable ``obs -> action``. The first three are frozen into a :class:`FrozenPolicy`, which
+      needs torch and SB3; a callable or None needs neither.
+    - ``side``: ``"alternate"`` (player_0, player_1, ... per episode), ``"random"``, or a fixed
+      ``"player_0"`` / ``"player_1"``.
+    - ``obs``: ``"local"`` or ``"full"`` (see Observation Space).
+    - ``pool_size``, ``sampling``, ``latest_prob``: the pool's (:class:`OpponentPool`).
+    - ``max_cycles``: the step on which an episode still going is truncated.
+    - ``observe_ball_velocity``: observe the ball's velocity (off in the Unity build).
+    - ``render_mode``: None or ``"rgb_array"`` (a frame of the court).
+
+    :meth:`add_opponent` puts another opponent in the pool, :meth:`set_opponent` plays only
+    against one from the current episode on. Seeding: ``reset(seed=s)`` seeds the court's stream
+    (the same serves as ``tennis_v0`` with the same seed) and ``np_random`` (the side, the pool's
+    draws and the random racket).
+
+    ## Version History
+    - v0: first release.
     """
 
     def __init__(

@@ -3,14 +3,16 @@ Environments" (https://arxiv.org/abs/1706.02275), with the TD3 refinements as fl
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3 import TD3
 from stable_baselines3.common.buffers import ReplayBuffer
-from stable_baselines3.common.type_aliases import ReplayBufferSamples
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, ReplayBufferSamples, Schedule
 from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
@@ -60,33 +62,75 @@ class MultiAgentReplayBuffer(ReplayBuffer):
 
 
 class MADDPG(TD3):
-    """Multi-agent DDPG with centralised critics, for the joint-action view.
+    """Multi-Agent Deep Deterministic Policy Gradient (MADDPG), for the joint-action view.
+    Multi-Agent Actor-Critic for Mixed Cooperative-Competitive Environments.
+
+    Paper: https://arxiv.org/abs/1706.02275 (Lowe et al. 2017)
+    MATD3, its TD3 refinements: https://arxiv.org/abs/1910.01465 (Ackermann et al. 2019)
 
     Each agent i has a decentralised actor mu_i(o_i) and a centralised critic
     Q_i(o_1, o_2, a_1, a_2) trained on its own reward r_i, with target networks and soft updates.
     Actor i is updated through its own critic, with the other agents' actions from the replay
-    buffer (as in the paper). All agents' networks are batched (:class:`BatchedMLP`).
+    buffer (as in the paper). All agents' networks are batched (:class:`BatchedMLP`). The agent
+    split is read from the env's ``agent_split`` attribute (:class:`sb3_tennis.wrappers.TennisJointEnv`)
+    or from ``policy_kwargs=dict(agent_split=...)``; each agent's reward from ``info["rewards"]``.
 
-    :param twin_critics: two critics per agent, the target takes their minimum (TD3's clipped
-        double Q).
-    :param target_policy_noise: std of the target policy smoothing noise (0 = off);
-        ``target_noise_clip`` clips it.
-    :param policy_delay: update the actors (and targets) every ``policy_delay`` critic updates.
-    :param share_actor: one actor for both rackets, through their mirrored frames.
+    The defaults are the paper's, not TD3's: one critic per agent (``twin_critics=False``), no
+    target policy smoothing (``target_policy_noise=0.0``) and the actors updated on every critic
+    update (``policy_delay=1``). MATD3 = ``twin_critics=True, target_policy_noise=0.2,
+    policy_delay=2``.
 
-    MATD3 = ``twin_critics=True, target_policy_noise=0.2, policy_delay=2``. The agent split is
-    read from the env's ``agent_split`` attribute (:class:`sb3_tennis.wrappers.TennisJointEnv`).
-    Other arguments are TD3's.
+    :param policy: The policy model to use (``"MlpPolicy"`` or :class:`MADDPGPolicy`, or a subclass)
+    :param env: The environment to learn from (if registered in Gym, can be str): a view with an
+        ``agent_split`` that puts every agent's reward in ``info["rewards"]`` (the joint view)
+    :param learning_rate: learning rate for adam optimizer,
+        the same learning rate will be used for all networks (actors and critics)
+        it can be a function of the current progress remaining (from 1 to 0)
+    :param buffer_size: size of the replay buffer
+    :param learning_starts: how many steps of the model to collect transitions for before learning starts
+    :param batch_size: Minibatch size for each gradient update
+    :param tau: the soft update coefficient ("Polyak update", between 0 and 1)
+    :param gamma: the discount factor
+    :param train_freq: Update the model every ``train_freq`` steps. Alternatively pass a tuple of
+        frequency and unit like ``(5, "step")`` or ``(2, "episode")``.
+    :param gradient_steps: How many gradient steps to do after each rollout (see ``train_freq``)
+        Set to ``-1`` means to do as many gradient steps as steps done in the environment
+        during the rollout.
+    :param action_noise: the action noise type (None by default), this can help
+        for hard exploration problem. Cf common.noise for the different action noise type.
+    :param replay_buffer_class: Replay buffer class to use. If ``None``,
+        :class:`MultiAgentReplayBuffer`, which keeps every agent's own reward; another class must
+        take its ``n_agents`` keyword and sample rewards of shape ``(batch, n_agents)``.
+    :param replay_buffer_kwargs: Keyword arguments to pass to the replay buffer on creation
+        (``n_agents`` is set from the agent split).
+    :param twin_critics: Two critics per agent, the target takes their minimum (TD3's clipped
+        double Q). Off by default (the paper's single critic).
+    :param target_policy_noise: Standard deviation of Gaussian noise added to target policy
+        (smoothing noise); 0 (the default) turns it off.
+    :param target_noise_clip: Limit for absolute value of target policy smoothing noise.
+    :param policy_delay: Policy and target networks will only be updated once every policy_delay steps
+        per training steps. The Q values will be updated policy_delay more often (update every training
+        step). 1 by default: the actors and targets are updated on every critic update, as in the paper.
+    :param share_actor: One actor for every agent, acting through each agent's own mirrored frame.
+    :param policy_kwargs: additional arguments to be passed to the policy on creation
+        (see :class:`MADDPGPolicy`: ``net_arch``, ``norm``, ``course``, ``agent_split``, ...)
+    :param tensorboard_log: the log location for tensorboard (if None, no logging)
+    :param verbose: Verbosity level: 0 for no output, 1 for info messages (such as device or wrappers
+        used), 2 for debug messages
+    :param seed: Seed for the pseudo random generators
+    :param device: Device (cpu, cuda, ...) on which the code should be run.
+        Setting it to auto, the code will be run on the GPU if possible.
+    :param _init_setup_model: Whether or not to build the network at the creation of the instance
     """
 
-    policy_aliases = {"MlpPolicy": MADDPGPolicy}  # noqa: RUF012
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MADDPGPolicy}
     policy: MADDPGPolicy
 
     def __init__(
         self,
         policy: str | type[MADDPGPolicy],
-        env: Any,
-        learning_rate: float = 1e-3,
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 1e-3,
         buffer_size: int = 1_000_000,
         learning_starts: int = 100,
         batch_size: int = 256,
@@ -94,8 +138,8 @@ class MADDPG(TD3):
         gamma: float = 0.99,
         train_freq: int | tuple[int, str] = 1,
         gradient_steps: int = 1,
-        action_noise: Any = None,
-        replay_buffer_class: Any = None,
+        action_noise: ActionNoise | None = None,
+        replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         twin_critics: bool = False,
         target_policy_noise: float = 0.0,
