@@ -1,16 +1,19 @@
-"""One racket learns, the other is a frozen opponent: self-play views, opponent pools, snapshots."""
+"""One racket learns, the other is a frozen opponent: the self-play view and its opponent pool.
+
+This module imports neither torch nor SB3 (``gym.make("sb3_tennis/TennisSelfPlay-v0")`` needs
+neither): an opponent given as an SB3 model, a saved model or ``"pretrained:NAME"`` is loaded
+through :mod:`sb3_tennis.wrappers.snapshots`, which does. ``FrozenPolicy`` and
+``SelfPlayCallback`` are importable from here too (from that module, when first asked for).
+"""
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_tennis import pretrained
 from sb3_tennis.tennis import AGENTS
@@ -20,45 +23,19 @@ from sb3_tennis.wrappers.court_env import CourtEnv
 Opponent = Callable[[np.ndarray], np.ndarray]  # its own observation -> its (2,) action
 SIDES = ("alternate", "random", *AGENTS)
 SAMPLING = ("latest", "uniform", "mix")
+# The names this module hands out from sb3_tennis.wrappers.snapshots (torch and SB3), on first use
+SNAPSHOT_NAMES = ("FrozenPolicy", "SelfPlayCallback")
+
+if TYPE_CHECKING:
+    from sb3_tennis.wrappers.snapshots import FrozenPolicy, SelfPlayCallback  # noqa: F401
 
 
-class FrozenPolicy:
-    """A frozen copy of an SB3 policy, acting deterministically: its parameters never change,
-    whatever the model it was copied from does next."""
+def __getattr__(name: str) -> Any:
+    if name in SNAPSHOT_NAMES:
+        from sb3_tennis.wrappers import snapshots
 
-    def __init__(self, policy: Any) -> None:
-        self.policy = copy.deepcopy(policy).to("cpu")
-        self.policy.set_training_mode(False)
-        for p in self.policy.parameters():
-            p.requires_grad_(False)
-        self.observation_space = self.policy.observation_space
-        self.action_space = self.policy.action_space
-
-    @classmethod
-    def from_model(cls, model: Any) -> FrozenPolicy:
-        return cls(model.policy)
-
-    @classmethod
-    def load(cls, path: str | Path) -> FrozenPolicy:
-        """The policy of a model saved with SB3's ``save`` (any algorithm)."""
-        from stable_baselines3.common.save_util import load_from_zip_file
-
-        try:
-            data, params, _ = load_from_zip_file(path, device="cpu")
-            policy = data["policy_class"](
-                data["observation_space"],
-                data["action_space"],
-                lambda _: 0.0,
-                **data.get("policy_kwargs", {}),
-            )
-            policy.load_state_dict(params["policy"])
-        except Exception as e:  # a missing, truncated or foreign file
-            raise ValueError(f"cannot load an SB3 policy from {str(path)!r}: {e}") from e
-        return cls(policy)
-
-    @th.no_grad()
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        return self.policy.predict(obs, deterministic=True)[0]
+        return getattr(snapshots, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class OpponentPool:
@@ -100,8 +77,12 @@ def as_opponent(opponent: Any, obs_dim: int) -> Opponent:
     a callable, checked against the view's spaces."""
     name = f"{str(opponent)!r} " if isinstance(opponent, (str, Path)) else ""
     if isinstance(opponent, (str, Path)):
+        from sb3_tennis.wrappers.snapshots import FrozenPolicy
+
         opponent = FrozenPolicy.load(pretrained.resolve(opponent))
     elif hasattr(opponent, "policy") and hasattr(opponent, "predict"):  # an SB3 model
+        from sb3_tennis.wrappers.snapshots import FrozenPolicy
+
         opponent = FrozenPolicy.from_model(opponent)
     if not callable(opponent):
         raise ValueError(f"opponent {opponent!r} is neither an SB3 model, a model path nor a callable")
@@ -117,21 +98,73 @@ def as_opponent(opponent: Any, obs_dim: int) -> Opponent:
 
 
 class TennisSelfPlayEnv(CourtEnv):
-    """Self-play: a Gymnasium env for one racket; the other is driven by a frozen opponent.
+    """Self-play: a Gymnasium env for one racket of Tennis; the other is driven by a frozen opponent.
 
-    - Observation: the learner's racket's 24 floats in its mirrored frame (48 with ``obs="full"``:
-      own, then the other racket's in this racket's frame). Action: its 2 floats. Reward: its own.
-    - ``side``: which racket learns: ``"alternate"`` (player_0, player_1, ... per episode, the
-      default: one model learns to play both sides), ``"random"``, or a fixed ``"player_0"`` /
-      ``"player_1"``. ``info["side"]`` names it.
-    - The opponent, drawn from the pool once per episode (:class:`OpponentPool`): an SB3 model,
-      a saved model's path, ``"pretrained:NAME"`` (a policy shipped in the package) or any callable
-      ``obs -> action`` given as ``opponent`` goes in first;
-      :class:`SelfPlayCallback` adds snapshots of the learner. With an empty pool the opponent is a
-      uniformly random racket (so ``gym.make`` and rl_zoo3 can create this env with no arguments).
-    - On the last step ``info`` holds the episode's Tennis score (max over both rackets).
+    ## Description
+    The court of :class:`sb3_tennis.tennis.TennisParallelEnv`, seen by one agent, the learner. The
+    other racket is played by an opponent drawn once per episode from a pool (:class:`OpponentPool`):
+    whatever was given as ``opponent``, then the snapshots of the learner that
+    :class:`SelfPlayCallback` adds while it trains. With an empty pool the opponent is a uniformly
+    random racket, so ``gym.make`` and rl_zoo3 create this env with no arguments. Which racket
+    learns is the ``side`` rule's choice; by default the sides alternate per episode, so that one
+    model learns to play both.
 
-    Registered as ``sb3_tennis/TennisSelfPlay-v0``; its arguments are ``gym.make`` kwargs.
+    ## Action Space
+    ``Box(-1, 1, (2,), float32)``: the learner's racket's action in its own mirrored frame, as one
+    agent's of the PettingZoo env (index 0: move, +1 = towards the net; index 1: jump if above 0.5).
+    Finite values outside [-1, 1] are clamped; a non-finite action raises ``ValueError``.
+
+    ## Observation Space
+    ``Box(-inf, inf, (24,), float32)``; with ``obs="full"``, ``Box(-inf, inf, (48,), float32)``.
+
+    | slots | value |
+    |---|---|
+    | 0-23 | the learner's racket's 24, in its mirrored frame |
+    | 24-47 | with ``obs="full"`` only: the opponent's 24, in the learner's frame |
+
+    The 24 are the PettingZoo env's: 3 stacked frames of (racket x, y, vx, vy, ball x, y, then the
+    racket's velocity again, or the ball's with ``observe_ball_velocity=True``).
+
+    ## Rewards
+    The learner's own reward under the PettingZoo env's rules: +0.1 for playing the ball over the net,
+    -0.01 for dropping it or hitting it out (the details in ``TennisParallelEnv``'s Rewards).
+
+    ## Starting State
+    A new serve, as in the PettingZoo env. ``reset`` then picks the learner's side and draws the
+    opponent; ``info["side"]`` (on every ``reset`` and ``step``) names the learner's agent,
+    ``"player_0"`` or ``"player_1"``.
+
+    ## Episode End
+    - Termination: the ball touches a floor, a wall or the net.
+    - Truncation: on the ``max_cycles``-th step (the env's own limit; no ``TimeLimit`` wrapper).
+
+    On the last step ``info`` holds the episode's Tennis score (``episode_score``, the maximum over
+    both rackets' returns), ``episode_returns`` (player_0, player_1) and ``episode_length``.
+
+    ## Arguments
+    ``gym.make("sb3_tennis/TennisSelfPlay-v0", opponent=None, side="alternate", obs="local",
+    pool_size=20, sampling="mix", latest_prob=0.5, max_cycles=1001, observe_ball_velocity=False,
+    render_mode=None)``
+
+    - ``opponent``: the pool's first opponent: an SB3 model, a saved model's ``.zip`` path,
+      ``"pretrained:NAME"`` (a policy shipped in the package, :mod:`sb3_tennis.pretrained`) or any
+      callable ``obs -> action``. The first three are frozen into a :class:`FrozenPolicy`, which
+      needs torch and SB3; a callable or None needs neither.
+    - ``side``: ``"alternate"`` (player_0, player_1, ... per episode), ``"random"``, or a fixed
+      ``"player_0"`` / ``"player_1"``.
+    - ``obs``: ``"local"`` or ``"full"`` (see Observation Space).
+    - ``pool_size``, ``sampling``, ``latest_prob``: the pool's (:class:`OpponentPool`).
+    - ``max_cycles``: the step on which an episode still going is truncated.
+    - ``observe_ball_velocity``: observe the ball's velocity (off in the Unity build).
+    - ``render_mode``: None or ``"rgb_array"`` (a frame of the court).
+
+    :meth:`add_opponent` puts another opponent in the pool, :meth:`set_opponent` plays only
+    against one from the current episode on. Seeding: ``reset(seed=s)`` seeds the court's stream
+    (the same serves as ``tennis_v0`` with the same seed) and ``np_random`` (the side, the pool's
+    draws and the random racket).
+
+    ## Version History
+    - v0: first release.
     """
 
     def __init__(
@@ -204,29 +237,3 @@ class TennisSelfPlayEnv(CourtEnv):
         self._obs = agent_observations(obs, self.obs_mode)
         info["side"] = AGENTS[self.side]
         return self._obs[self.side].copy(), float(rewards[self.side]), terminated, truncated, info
-
-
-class SelfPlayCallback(BaseCallback):
-    """Every ``every`` steps, put a frozen snapshot of the learner into the pool of each
-    self-play env (``env_method("add_opponent", ...)``), so that it plays its past selves.
-
-    Name it in a zoo config as ``callback: - sb3_tennis.wrappers.selfplay.SelfPlayCallback:
-    {every: 5000}``. ``snapshots`` counts the snapshots taken.
-    """
-
-    def __init__(self, every: int = 10_000, verbose: int = 0) -> None:
-        super().__init__(verbose)
-        if int(every) != every or every < 1:
-            raise ValueError(f"every must be a positive integer, got {every!r}")
-        self.every = int(every)
-        self.snapshots = 0
-        self._next = self.every
-
-    def _on_step(self) -> bool:
-        if self.num_timesteps >= self._next:
-            self._next += self.every
-            self.snapshots += 1
-            self.training_env.env_method("add_opponent", FrozenPolicy.from_model(self.model))
-            if self.verbose:
-                print(f"self-play: snapshot {self.snapshots} at step {self.num_timesteps}")
-        return True
