@@ -5,9 +5,9 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
 RUN ?= runs/default
-# The default setup: the measured best of benchmarks/compare_setups.py (README, "Comparing the setups"):
-# DDPG self-play on the self-play view, the TennisSelfPlay-v0 entry of zoo_configs/ddpg.yml.
-SETUP ?= --view selfplay --algo ddpg
+# The default setup, the fastest measured (docs/benchmark.md): course-style DDPG on the shared view,
+# the TennisShared-v0 entry of zoo_configs/ddpg.yml (python -m sb3_tennis.train's default too).
+SETUP ?= --view shared --algo ddpg
 
 .PHONY: setup train demo test test-quick lint format bench clean
 

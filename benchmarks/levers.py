@@ -63,21 +63,22 @@ def course(**overrides: Any) -> dict[str, Any]:
 
 
 VARIANTS: dict[str, dict[str, Any]] = {
-    "base": {},  # the entry as it is: 8 courts, 4 gradient steps per step (0.5 per court step)
-    "utd1-8courts": {"gradient_steps": 8},
-    "utd2-2courts": {"env_kwargs": {"n_courts": 2}},
-    "utd4-1court": {"env_kwargs": {"n_courts": 1}},
-    "utd8-1court": {"env_kwargs": {"n_courts": 1}, "gradient_steps": 8},
-    "nstep3": {"n_steps": 3},
-    "utd4-1court-nstep3": {"env_kwargs": {"n_courts": 1}, "n_steps": 3},
-    "utd2-2courts-nstep3": {"env_kwargs": {"n_courts": 2}, "n_steps": 3},
-    "utd4-1court-b128": {"env_kwargs": {"n_courts": 1}, "batch_size": 128},
-    "utd4-1court-tau005": {"env_kwargs": {"n_courts": 1}, "tau": 0.005},
-    "full": {"obs": "full"},  # setup 2's observation: the other racket's 24 floats too
-    "full-2courts": {"obs": "full", "env_kwargs": {"n_courts": 2}},
-    "full-4courts": {"obs": "full", "env_kwargs": {"n_courts": 4}},
-    "full-utd4-1court": {"obs": "full", "env_kwargs": {"n_courts": 1}},
-    "full-utd1-8courts": {"obs": "full", "gradient_steps": 8},
+    # The shared view's earlier entry (8 courts, 4 gradient steps per step: 0.5 per court step) and its levers
+    "base": {"entry": "ddpg:shared-8courts"},
+    "utd1-8courts": {"entry": "ddpg:shared-8courts", "gradient_steps": 8},
+    "utd2-2courts": {"entry": "ddpg:shared-8courts", "env_kwargs": {"n_courts": 2}},
+    "utd4-1court": {"entry": "ddpg:shared-8courts", "env_kwargs": {"n_courts": 1}},
+    "utd8-1court": {"entry": "ddpg:shared-8courts", "env_kwargs": {"n_courts": 1}, "gradient_steps": 8},
+    "nstep3": {"entry": "ddpg:shared-8courts", "n_steps": 3},
+    "utd4-1court-nstep3": {"entry": "ddpg:shared-8courts", "env_kwargs": {"n_courts": 1}, "n_steps": 3},
+    "utd2-2courts-nstep3": {"entry": "ddpg:shared-8courts", "env_kwargs": {"n_courts": 2}, "n_steps": 3},
+    "utd4-1court-b128": {"entry": "ddpg:shared-8courts", "env_kwargs": {"n_courts": 1}, "batch_size": 128},
+    "utd4-1court-tau005": {"entry": "ddpg:shared-8courts", "env_kwargs": {"n_courts": 1}, "tau": 0.005},
+    "full": {"entry": "ddpg:shared-8courts", "obs": "full"},  # setup 2's observation: the other racket's too
+    "full-2courts": {"entry": "ddpg:shared-8courts", "obs": "full", "env_kwargs": {"n_courts": 2}},
+    "full-4courts": {"entry": "ddpg:shared-8courts", "obs": "full", "env_kwargs": {"n_courts": 4}},
+    "full-utd4-1court": {"entry": "ddpg:shared-8courts", "obs": "full", "env_kwargs": {"n_courts": 1}},
+    "full-utd1-8courts": {"entry": "ddpg:shared-8courts", "obs": "full", "gradient_steps": 8},
     "maddpg": {"view": "joint", "algo": "maddpg"},  # zoo_configs/maddpg.yml: 8 envs, 4 gradient steps
     "maddpg-4envs": {"view": "joint", "algo": "maddpg", "n_envs": 4},
     "maddpg-2envs": {"view": "joint", "algo": "maddpg", "n_envs": 2},
@@ -98,7 +99,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "course-8courts": course(env_kwargs={"n_courts": 8}),
     "course-b256": course(batch_size=256),
     # the shipped TD3 entry of the shared view on one court: 4 updates per court step, not 0.5
-    "td3-1court": {"algo": "td3", "env_kwargs": {"n_courts": 1}},
+    "td3-1court": {"algo": "td3", "entry": "td3:shared-8courts", "env_kwargs": {"n_courts": 1}},
     "course-episode400": course(callback=[*noise(**COURSE_NOISE), per_episode(400, max_per_step=64)]),
     "maddpg-course": {"view": "joint", "algo": "maddpg", "entry": "maddpg:course"},
     "course-td3": course(algo="td3"),  # TD3's three refinements on top, then each one removed:
@@ -125,6 +126,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
         policy_kwargs="dict(net_arch=[128, 128], norm='layer')",
     ),
     "utd4-1court-sigma-decay": {
+        "entry": "ddpg:shared-8courts",
         "env_kwargs": {"n_courts": 1},
         "callback": [
             {

@@ -1,9 +1,9 @@
 """Train a Tennis setup with SB3 until solved (or out of budget).
 
-    python -m sb3_tennis.train                                   # self-play view, DDPG: make train's setup
+    python -m sb3_tennis.train                                   # shared view, course-style DDPG: make train
     python -m sb3_tennis.train --view joint --algo td3 --seed 1
     python -m sb3_tennis.train --config zoo_configs/ddpg.yml:seed-report --view independent
-    python -m sb3_tennis.train --resume runs/selfplay-ddpg-local-seed0
+    python -m sb3_tennis.train --resume runs/shared-ddpg-local-seed0
 
 The run folder (:mod:`sb3_tennis.run`) gets the model(s) as SB3 .zip, scores.csv (one row per
 episode), scores.png (like the seed report's Figure 2), TensorBoard logs in tb/, run.yml (the setup)
@@ -43,7 +43,7 @@ ENV_IDS = {
     "independent": "sb3_tennis/TennisIndependent-v0",
     "joint": "sb3_tennis/TennisJoint-v0",
 }
-DEFAULT_VIEW, DEFAULT_ALGO = "selfplay", "ddpg"  # make train: the measured best (README)
+DEFAULT_VIEW, DEFAULT_ALGO = "shared", "ddpg"  # make train: the measured best (docs/benchmark.md)
 CHECKPOINT_EVERY = 20_000  # model timesteps between checkpoints
 RESUME_FIELDS = ("total_timesteps", "stop_on_solved")  # what a resumed run takes from the caller
 

@@ -69,6 +69,11 @@ DRIVERS = {  # a database URL without a driver: the first of these that is insta
 }
 DRIVER_PACKAGES = {"postgresql": "psycopg2-binary (or psycopg[binary])", "mysql": "pymysql"}
 NOISE_CALLBACK = "sb3_tennis.callbacks.ActionNoiseCallback"
+# Callbacks that set gradient_steps themselves, which a trial samples: dropped from the entry.
+UPDATE_CALLBACKS = (
+    "sb3_tennis.callbacks.UpdatesPerEpisodeCallback",
+    "sb3_tennis.callbacks.GradientStepsCallback",
+)
 
 # --- search spaces -----------------------------------------------------------------------------
 # One function per algorithm: trial -> the entry keys to put into the view's zoo entry. The keys
@@ -170,7 +175,8 @@ SAMPLE_PARAMS: dict[str, Callable[[optuna.Trial, str], dict[str, Any]]] = {
 
 def build_entry(view: str, algo: str, params: dict[str, Any]) -> dict[str, Any]:
     """The view's zoo entry of the project (if it has one) with ``params`` put in: sampled env
-    kwargs are merged, the noise callback is replaced, other callbacks (self-play) are kept."""
+    kwargs are merged, the noise callback is replaced, the update schedules are dropped (the trial
+    samples ``gradient_steps``), other callbacks (self-play) are kept."""
     try:
         from sb3_tennis.config import read_entry
 
@@ -182,7 +188,8 @@ def build_entry(view: str, algo: str, params: dict[str, Any]) -> dict[str, Any]:
     if "env_kwargs" in params:
         entry["env_kwargs"] = {**(entry.get("env_kwargs") or {}), **params.pop("env_kwargs")}
     if "callback" in params:
-        kept = [c for c in _as_list(entry.get("callback")) if _callback_name(c) != NOISE_CALLBACK]
+        dropped = (NOISE_CALLBACK, *UPDATE_CALLBACKS)
+        kept = [c for c in _as_list(entry.get("callback")) if _callback_name(c) not in dropped]
         entry["callback"] = params.pop("callback") + kept
     entry.update(params)
     if isinstance(entry.get("n_timesteps"), float) and entry["n_timesteps"].is_integer():

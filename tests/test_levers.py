@@ -22,7 +22,7 @@ def test_a_variant_trains_the_base_entry_with_its_overrides(tmp_path, monkeypatc
     assert (setup.view, setup.algo, setup.obs, setup.seed) == ("shared", "ddpg", "full", 3)
     file, entry = setup.config.rsplit(":", 1)
     written = yaml.safe_load(open(file))[entry]
-    base = levers.base_entry()
+    base = levers.base_entry(entry="ddpg:shared-8courts")
     assert written == {**base, "env_kwargs": {"n_courts": 2}} and "obs" not in written
     assert kwargs["out"] == tmp_path / "full-2courts" / "seed3"
     (cap,) = kwargs["callbacks"]

@@ -4,22 +4,28 @@
 # (rl_zoo3's noise_type: ornstein-uhlenbeck has SB3's dt = 0.01, which barely explores here).
 # The course code's own process (uniform increments, drifting positive) is noise_type: course-ou.
 
+# The default of `make train` and of `python -m sb3_tennis.train`: the course's agent (the entry
+# `course` below) with a budget of 200 gradient steps per episode in place of 4 per court step.
+# Measured by `python benchmarks/levers.py course-episode200 --seed S` (docs/benchmark.md).
 sb3_tennis/TennisShared-v0:
   n_timesteps: !!float 2e6
-  env_kwargs: {n_courts: 8}
-  gradient_steps: 4
-  policy: MlpPolicy
-  learning_rate: !!float 1e-3
-  buffer_size: 200000
-  batch_size: 256
-  tau: 0.01
+  env_kwargs: {n_courts: 1}
+  policy: CoursePolicy
+  policy_kwargs: "dict(net_arch=[128, 128], norm='batch')"
+  learning_rate: !!float 2e-4
+  buffer_size: 100000
+  batch_size: 128
+  tau: 0.001
   gamma: 0.99
   train_freq: 1
-  learning_starts: 1000
-  policy_kwargs: "dict(net_arch=[128, 128])"
+  gradient_steps: 4
+  learning_starts: 64
   callback:
-    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: ornstein-uhlenbeck, sigma: 0.2, theta: 0.15, dt: 1.0}
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: course-ou, sigma: 0.1, theta: 0.15}
+    - sb3_tennis.callbacks.UpdatesPerEpisodeCallback: {updates: 200, max_per_step: 32}
 
+# Hand-set, not re-measured: the self-play, independent and joint entries below (8 courts or envs,
+# 4 gradient steps per step, SB3's networks) are those docs/benchmark.md's comparison measured.
 sb3_tennis/TennisSelfPlay-v0:
   n_timesteps: !!float 2e6
   n_envs: 8
@@ -112,3 +118,22 @@ course:
   learning_starts: 64
   callback:
     - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: course-ou, sigma: 0.1, theta: 0.15}
+
+# The shared view's earlier entry (8 courts, 4 gradient steps per step of 8 courts, SB3's networks),
+# which docs/benchmark.md's comparison measured as shared-ddpg and full-obs-ddpg; the levers of that
+# table vary it.
+shared-8courts:
+  n_timesteps: !!float 2e6
+  env_kwargs: {n_courts: 8}
+  gradient_steps: 4
+  policy: MlpPolicy
+  learning_rate: !!float 1e-3
+  buffer_size: 200000
+  batch_size: 256
+  tau: 0.01
+  gamma: 0.99
+  train_freq: 1
+  learning_starts: 1000
+  policy_kwargs: "dict(net_arch=[128, 128])"
+  callback:
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: ornstein-uhlenbeck, sigma: 0.2, theta: 0.15, dt: 1.0}
