@@ -54,7 +54,7 @@ class TennisScoreCallback(BaseCallback):
         self.time_offset = time_offset
         self.env_steps = env_steps
         self._start = time.perf_counter()
-        self._running = False  # inside a learn() call: wall-clock runs
+        self._running = False  # between training start and end: wall-clock runs
         self._csv = None
 
     @property
@@ -62,7 +62,7 @@ class TennisScoreCallback(BaseCallback):
         return self.tracker.solved_at
 
     def wall_clock(self) -> float:
-        """Seconds spent inside ``learn()``, summed over its calls (and over resumes)."""
+        """Seconds spent training, summed over resumes."""
         return self.time_offset + (time.perf_counter() - self._start if self._running else 0.0)
 
     def _on_training_start(self) -> None:
@@ -109,7 +109,12 @@ class TennisScoreCallback(BaseCallback):
             os.fsync(self._csv.fileno())
 
     def _on_training_end(self) -> None:
-        if self._running:  # several learn() calls (the independent view's phases) add up
+        self.close()
+
+    def close(self) -> None:
+        """Stop the clock and close scores.csv (on disk). SB3 calls it at the end of ``learn()``; call
+        it yourself where ``learn()`` raised, which skips that."""
+        if self._running:
             self.time_offset += time.perf_counter() - self._start
             self._running = False
         if self._csv is not None:

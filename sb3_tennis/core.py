@@ -22,6 +22,8 @@ Array layout (all owned by :class:`TennisCourts`, indexed by court ``n``):
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import asdict, dataclass, fields
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -333,11 +335,52 @@ def court_seed_state(seed: int) -> np.uint64:
     return np.random.SeedSequence(seed).generate_state(1, np.uint64)[0]
 
 
+MAX_CYCLES = 1001  # the build's truncation step: 5,000 physics steps
+OBSERVE_BALL_VELOCITY = False  # the 0.4 build observes the racket's own velocity in slots 6-7
+N_COURTS = 1  # courts of the shared view (and of a core) unless told otherwise
+
+
 def check_max_cycles(value: int) -> int:
     """``max_cycles`` as an int, refused unless it is a positive integer."""
     if isinstance(value, bool) or int(value) != value or value < 1:
         raise ValueError(f"max_cycles must be a positive integer, got {value!r}")
     return int(value)
+
+
+@dataclass(frozen=True)
+class CourtSettings:
+    """What makes one court differ from another: the truncation step and what the rackets observe.
+
+    A run records it (``env_kwargs`` of run.yml), and everything that plays a trained policy again
+    (evaluate, the video, cross-play, a resumed run) builds its court from it.
+
+    :param max_cycles: an episode still going is truncated on this env step.
+    :param observe_ball_velocity: the ball's velocity in observation slots 6-7 (the ML-Agents 0.7 fix).
+    """
+
+    max_cycles: int = MAX_CYCLES
+    observe_ball_velocity: bool = OBSERVE_BALL_VELOCITY
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "max_cycles", check_max_cycles(self.max_cycles))
+        if not isinstance(self.observe_ball_velocity, (bool, np.bool_)):
+            value = self.observe_ball_velocity
+            raise ValueError(f"observe_ball_velocity must be true or false, got {value!r}")
+        object.__setattr__(self, "observe_ball_velocity", bool(self.observe_ball_velocity))
+
+    @classmethod
+    def of(cls, env_kwargs: dict[str, Any] | None) -> CourtSettings:
+        """The settings named in ``env_kwargs`` (a view's keyword arguments); the rest are ignored."""
+        kwargs = env_kwargs or {}
+        return cls(**{f.name: kwargs[f.name] for f in fields(cls) if f.name in kwargs})
+
+    def kwargs(self) -> dict[str, Any]:
+        """The settings as keyword arguments of a view or of :class:`TennisCourts`."""
+        return asdict(self)
+
+    def courts(self, n_courts: int = N_COURTS, autoreset: bool = False) -> TennisCourts:
+        """``n_courts`` courts with these settings."""
+        return TennisCourts(n_courts, self.max_cycles, self.observe_ball_velocity, autoreset)
 
 
 class TennisCourts:
@@ -359,9 +402,9 @@ class TennisCourts:
 
     def __init__(
         self,
-        n_courts: int = 1,
-        max_cycles: int = 1001,
-        observe_ball_velocity: bool = False,
+        n_courts: int = N_COURTS,
+        max_cycles: int = MAX_CYCLES,
+        observe_ball_velocity: bool = OBSERVE_BALL_VELOCITY,
         autoreset: bool = False,
     ) -> None:
         if int(n_courts) != n_courts or n_courts < 1:

@@ -6,7 +6,9 @@ the scores file. Used by the training command, evaluate, tune.py and the benchma
       scores.csv           one row per episode (flushed to disk at every checkpoint)
       scores.dropped.csv   rows recorded after the last checkpoint of a killed run, set aside on resume
       scores.png           the learning curve
-      model.zip            the final model (model_player_0.zip, model_player_1.zip: independent view)
+      model.zip            the final model (model_player_0.zip, model_player_1.zip: a view of two models)
+      summary.json         the counters where training stopped: episodes, court steps, timesteps,
+                           gradient steps, wall-clock, solved_at, what stopped it
       tb/                  TensorBoard logs
       checkpoint/
         state.json         the manifest: counters, the generation's folder, each file's size and sha256
@@ -34,9 +36,11 @@ from typing import Any, BinaryIO
 
 import yaml
 
+from sb3_tennis import views
 from sb3_tennis.score import ScoreTracker
 
 STATE_KEYS = ("timesteps", "env_steps", "episodes", "wall_clock")  # the counters of a checkpoint
+MORE_STATE_KEYS = ("gradient_steps",)  # counters of newer checkpoints (an older one lacks them)
 
 
 class CheckpointError(ValueError):
@@ -93,6 +97,7 @@ class Run:
         self.tb = self.dir / "tb"
         self.checkpoint = self.dir / "checkpoint"
         self.state_json = self.checkpoint / "state.json"
+        self.summary_json = self.dir / "summary.json"
         self._setup: dict[str, Any] | None = None
 
     @staticmethod
@@ -145,6 +150,7 @@ class Run:
             self.scores_csv,
             self.dropped_csv,
             self.scores_png,
+            self.summary_json,
             *self.dir.glob("model*.zip"),
         ]:
             path.unlink(missing_ok=True)
@@ -175,10 +181,24 @@ class Run:
             self._setup = self.read()["setup"]
         return self._setup
 
+    def view(self) -> views.View:
+        """The run's view (:mod:`sb3_tennis.views`)."""
+        return views.get(self.setup()["view"])
+
     @property
     def names(self) -> list[str]:
-        """The models' names: one unnamed model, or player_0 and player_1 on the independent view."""
-        return ["player_0", "player_1"] if self.setup()["view"] == "independent" else [""]
+        """The models' names: one unnamed model, or player_0 and player_1 on a view of two models."""
+        return list(self.view().model_names)
+
+    def write_summary(self, summary: dict[str, Any]) -> None:
+        """summary.json: the counters of the training, where it stopped (written at its end)."""
+        atomic_write(self.summary_json, json.dumps(summary, indent=1).encode())
+
+    def summary(self) -> dict[str, Any] | None:
+        """summary.json (None: the training has not ended yet, or was killed)."""
+        if not self.summary_json.is_file():
+            return None
+        return json.loads(self.summary_json.read_text())
 
     def models(self) -> list[Path]:
         """The final model files."""
@@ -254,6 +274,7 @@ class Run:
         state = {
             "timesteps": [int(m.num_timesteps) for m in models],
             **{k: counters[k] for k in STATE_KEYS if k != "timesteps"},
+            **{k: counters[k] for k in MORE_STATE_KEYS if k in counters},
             "generation": generation,
             "folder": folder.name,
             "files": files,

@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from sb3_tennis.core import OBS_SIZE, TennisCourts, check_max_cycles
+from sb3_tennis.core import MAX_CYCLES, OBS_SIZE, OBSERVE_BALL_VELOCITY, TennisCourts, check_max_cycles
 
 AGENTS = ("player_0", "player_1")
 
@@ -121,8 +121,8 @@ class TennisParallelEnv(ParallelEnv):
     def __init__(
         self,
         render_mode: str | None = None,
-        max_cycles: int = 1001,
-        observe_ball_velocity: bool = False,
+        max_cycles: int = MAX_CYCLES,
+        observe_ball_velocity: bool = OBSERVE_BALL_VELOCITY,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(

@@ -31,21 +31,18 @@ from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_tennis import views
 from sb3_tennis.config import Hyperparams, read_entry, resolve
+from sb3_tennis.core import CourtSettings
 from sb3_tennis.run import Run
 from sb3_tennis.score import ScoreTracker
 
-VIEWS = ("shared", "selfplay", "independent", "joint")
-OBS = ("local", "full")
-ENV_IDS = {
-    "shared": "sb3_tennis/TennisShared-v0",
-    "selfplay": "sb3_tennis/TennisSelfPlay-v0",
-    "independent": "sb3_tennis/TennisIndependent-v0",
-    "joint": "sb3_tennis/TennisJoint-v0",
-}
-DEFAULT_VIEW, DEFAULT_ALGO = "selfplay", "ddpg"  # make train: the measured best (README)
+VIEWS = tuple(views.REGISTRY)
+OBS = views.OBS
+ENV_IDS = {name: view.env_id for name, view in views.REGISTRY.items()}
+DEFAULT_VIEW, DEFAULT_ALGO = views.DEFAULT, "ddpg"  # make train: the measured best (docs/benchmark.md)
 CHECKPOINT_EVERY = 20_000  # model timesteps between checkpoints
-RESUME_FIELDS = ("total_timesteps", "stop_on_solved")  # what a resumed run takes from the caller
+RESUME_FIELDS = ("total_timesteps", "stop_on_solved", "max_episodes", "max_seconds")  # a resume takes these
 
 
 def algorithms() -> dict[str, type]:
@@ -76,65 +73,47 @@ class Setup:
     total_timesteps: int | None = None
     stop_on_solved: bool = True
     phase_steps: int = 2_000  # independent view: timesteps per learner per phase
+    max_episodes: int | None = None  # stop after this many episodes (in all, over resumes)
+    max_seconds: float | None = None  # stop after this much wall-clock training (in all, over resumes)
 
     def check(self) -> None:
-        choices = {
-            "view": (self.view, VIEWS),
-            "algo": (self.algo, tuple(algorithms())),
-            "obs": (self.obs, OBS),
-        }
+        view = views.get(self.view)
+        choices = {"algo": (self.algo, tuple(algorithms())), "obs": (self.obs, OBS)}
         for name, (value, accepted) in choices.items():
             if value not in accepted:
                 raise ValueError(f"unknown {name} {value!r}; expected one of {list(accepted)}")
         numbers = {"seed": (self.seed, 0), "total_timesteps": (self.total_timesteps, 1)}
         numbers["phase_steps"] = (self.phase_steps, 1)
+        numbers["max_episodes"] = (self.max_episodes, 1)
         for name, (value, low) in numbers.items():
             if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < low):
                 raise ValueError(f"{name} {value!r}: expected an integer >= {low}")
-        if self.view == "joint" and self.obs == "full":
-            raise ValueError("obs='full' applies to the shared, selfplay and independent views, not 'joint'")
-        if self.algo == "maddpg" and self.view != "joint":
+        seconds = self.max_seconds
+        number = isinstance(seconds, (int, float)) and not isinstance(seconds, bool)
+        if seconds is not None and not (number and seconds > 0):
+            raise ValueError(f"max_seconds {seconds!r}: expected a number > 0")
+        view.check(self.obs)
+        if self.algo == "maddpg" and view.n_actions != 4:
             raise ValueError(f"maddpg trains on the joint view (it needs its agent split), not {self.view!r}")
 
     def entry(self) -> tuple[str, dict[str, Any]]:
         spec = self.config or str(zoo_config_path(self.algo))
-        return read_entry(spec, ENV_IDS[self.view])
+        return read_entry(spec, views.get(self.view).env_id)
 
 
 def make_env(view: str, obs: str, hp: Hyperparams, seed: int, side: str | None = None):
-    """The SB3 VecEnv of a view, seeded."""
-    from stable_baselines3.common.env_util import make_vec_env
-
-    from sb3_tennis.wrappers import TennisJointEnv, TennisSelfPlayEnv, TennisSharedVecEnv
-
+    """The SB3 VecEnv of a view, seeded (``side``: which learner of a two-model view, by racket)."""
+    v = views.get(view)
+    model = views.PLAYERS.index(side) if side is not None and v.models > 1 else 0
     kwargs = dict(hp.env_kwargs)
-    if view == "shared":
-        unknown = set(kwargs) - {"n_courts", "max_cycles", "observe_ball_velocity"}
-        if unknown or hp.env_wrappers or hp.n_envs != 1:
-            raise ValueError(
-                f"the shared view takes env_kwargs n_courts, max_cycles, observe_ball_velocity "
-                f"(not {sorted(unknown)}), no env_wrapper and no n_envs (use n_courts)"
-            )
-        env = TennisSharedVecEnv(obs=obs, **kwargs)
-        env.seed(seed)
-        return env
-    env_class = TennisJointEnv if view == "joint" else TennisSelfPlayEnv
-    if view != "joint":
-        kwargs["obs"] = obs
-    if side is not None:
+    if side is not None and v.models == 1:
         kwargs["side"] = side
-    elif view == "joint":
-        kwargs.setdefault("obs", "local")
+    return v.build(obs, kwargs, seed, hp.n_envs, hp.env_wrappers, model)
 
-    def wrap(env):
-        for wrapper, wrapper_kwargs in hp.env_wrappers:
-            env = wrapper(env, **wrapper_kwargs)
-        return env
 
-    try:
-        return make_vec_env(env_class, n_envs=hp.n_envs, seed=seed, env_kwargs=kwargs, wrapper_class=wrap)
-    except TypeError as e:
-        raise ValueError(f"bad env_kwargs {kwargs} for {env_class.__name__}: {e}") from e
+def court_settings(hp: Hyperparams) -> CourtSettings:
+    """The court a run trains on (and is evaluated, filmed and resumed on): its entry's env_kwargs."""
+    return CourtSettings.of(hp.env_kwargs)
 
 
 class CheckpointEvery(BaseCallback):
@@ -244,10 +223,28 @@ def _resumed_setup(setup: Setup, run: Run) -> tuple[Setup, dict[str, Any]]:
         recorded = Setup(**doc["setup"])
     except TypeError as e:
         raise ValueError(f"{run.run_yml}: its setup {doc['setup']} is not one of this version ({e})") from e
-    if setup.total_timesteps is not None:
-        recorded.total_timesteps = setup.total_timesteps
+    for name in ("total_timesteps", "max_episodes", "max_seconds"):
+        if getattr(setup, name) is not None:
+            setattr(recorded, name, getattr(setup, name))
     recorded.stop_on_solved = recorded.stop_on_solved and setup.stop_on_solved
     return recorded, doc["hyperparams"]
+
+
+class StopAtCaps(BaseCallback):
+    """Ends training once ``max_episodes`` episodes are played or ``max_seconds`` of wall-clock are
+    spent (in all, over resumes), as the score callback counts them."""
+
+    def __init__(self, score_cb: Any, max_episodes: int | None, max_seconds: float | None) -> None:
+        super().__init__()
+        self.score_cb, self.max_episodes, self.max_seconds = score_cb, max_episodes, max_seconds
+        self.reached: str | None = None
+
+    def _on_step(self) -> bool:
+        if self.max_episodes is not None and self.score_cb.tracker.episodes >= self.max_episodes:
+            self.reached = "max_episodes"
+        elif self.max_seconds is not None and self.score_cb.wall_clock() >= self.max_seconds:
+            self.reached = "max_seconds"
+        return self.reached is None
 
 
 def train(
@@ -261,20 +258,25 @@ def train(
 ) -> dict[str, Any]:
     """Train ``setup`` into the run folder ``out``, or continue the run ``resume``. ``callbacks``:
     more SB3 callbacks, after the entry's own (not part of run.yml; tune.py reports its trials with one).
+    They see the whole training, also on the independent view: one ``learn()``, ``num_timesteps``
+    summed over its two learners.
 
     A new run refuses a folder that holds a run, unless ``overwrite`` (which replaces it). A resumed
-    run trains its own setup (run.yml) from its checkpoint, with ``setup.total_timesteps`` as the new
-    budget if given, and on past the solve if ``setup.stop_on_solved`` is False; the other fields of
-    ``setup`` must be left at their defaults.
+    run trains its own setup (run.yml) from its checkpoint, with ``setup.total_timesteps``,
+    ``max_episodes`` and ``max_seconds`` as the new budget and caps if given, and on past the solve if
+    ``setup.stop_on_solved`` is False; the other fields of ``setup`` must be left at their defaults.
 
     Every bad name, key, value or folder is refused before any training starts. On Ctrl-C or SIGTERM,
     training stops at its next step, the checkpoint and the models are saved there, and
-    :class:`Interrupted` is raised. Returns a summary: solved_at (episode), episodes, env_steps,
-    timesteps, wall_clock, best_mean, run folder.
+    :class:`Interrupted` is raised. Returns the run's summary (also written to its summary.json):
+    solved_at (episode), episodes, env_steps, timesteps, gradient_steps, wall_clock, best_mean,
+    stopped_by, run folder.
     """
     import torch as th
+    from stable_baselines3.common.callbacks import CallbackList
 
     from sb3_tennis.callbacks import TennisScoreCallback
+    from sb3_tennis.learners import IndependentLearners
     from sb3_tennis.wrappers import SelfPlayCallback
 
     if resume is not None:
@@ -287,25 +289,32 @@ def train(
         entry_name, entry = setup.entry()
         run = Run(out or f"runs/{setup.view}-{setup.algo}-{setup.obs}-seed{setup.seed}")
     setup.check()
+    view = views.get(setup.view)
     algo_class = algorithms()[setup.algo]
-    hp = resolve(entry, algo_class, n_actions=4 if setup.view == "joint" else 2)
+    hp = resolve(entry, algo_class, n_actions=view.n_actions)
+    court_settings(hp)  # a bad max_cycles or observe_ball_velocity, before anything is written
     if resume is None:
         run.refuse_if_taken(overwrite)
     total = int(setup.total_timesteps if setup.total_timesteps is not None else hp.n_timesteps or 1_000_000)
     th.set_num_threads(1)  # small networks: one thread is fastest on a 2-core machine
 
-    sides = ["player_0", "player_1"] if setup.view == "independent" else [None]
-    envs = [make_env(setup.view, setup.obs, hp, setup.seed + 1000 * i, side) for i, side in enumerate(sides)]
-    extra_callbacks = build_callbacks(hp) + list(callbacks or [])
-    if setup.view == "selfplay" and not any(isinstance(c, SelfPlayCallback) for c in extra_callbacks):
-        extra_callbacks.append(SelfPlayCallback(every=10_000))
+    envs = [
+        view.build(setup.obs, hp.env_kwargs, setup.seed + 1000 * i, hp.n_envs, hp.env_wrappers, model=i)
+        for i in range(view.models)
+    ]
+    model_callbacks = []  # per model: the entry's callbacks (they act on their model)
+    for _ in envs:
+        own = build_callbacks(hp)
+        if setup.view == "selfplay" and not any(isinstance(c, SelfPlayCallback) for c in own):
+            own.append(SelfPlayCallback(every=10_000))
+        model_callbacks.append(own)
 
     if resume is not None:
         models, state = run.load_checkpoint(algo_class, envs)
         tracker = ScoreTracker()
         for score in run.restore_scores(state):
             tracker.add(score)
-        run.write_setup({**run.read(), "setup": vars(setup)})  # the new budget and stop rule
+        run.write_setup({**run.read(), "setup": vars(setup)})  # the new budget, caps and stop rule
         score_cb = TennisScoreCallback(
             setup.stop_on_solved,
             csv_path=run.scores_csv,
@@ -336,15 +345,30 @@ def train(
         run.write_setup({"setup": vars(setup), "entry": entry_name, "hyperparams": entry})
         score_cb = TennisScoreCallback(setup.stop_on_solved, csv_path=run.scores_csv)
     score_cb.verbose = verbose
+    caps = StopAtCaps(score_cb, setup.max_episodes, setup.max_seconds)
+    if len(models) == 1:
+        learner: Any = models[0]
+        own_callbacks = model_callbacks[0]
+    else:
+        learner = IndependentLearners(models, setup.phase_steps, model_callbacks)
+        own_callbacks = []
+    gradient_steps = lambda: sum(int(m._n_updates) for m in models)  # noqa: E731
+
+    def counters() -> dict[str, Any]:
+        return {
+            "env_steps": score_cb.env_steps,
+            "episodes": score_cb.tracker.episodes,
+            "wall_clock": score_cb.wall_clock(),
+            "gradient_steps": gradient_steps(),
+        }
 
     def checkpoint() -> None:
         score_cb.flush()
-        counters = {"env_steps": score_cb.env_steps, "episodes": score_cb.tracker.episodes}
-        run.save_checkpoint(models, {**counters, "wall_clock": score_cb.wall_clock()})
+        run.save_checkpoint(models, counters())
 
     def finish() -> None:
         """The checkpoint and the models where training stopped, and the learning curve."""
-        score_cb._on_training_end()  # closes scores.csv also when learn() raised (SB3 then skips it)
+        score_cb.close()  # scores.csv, also when learn() raised (SB3 then skips on_training_end)
         checkpoint()
         run.save_models(models)
         if run.scores_csv.exists():
@@ -356,21 +380,16 @@ def train(
     if resume is None:
         checkpoint()
     start = time.perf_counter()
-    per_step = [score_cb, StopOnSignal(), CheckpointEvery(checkpoint, CHECKPOINT_EVERY), *extra_callbacks]
+    run_callbacks = [score_cb, StopOnSignal(), caps, CheckpointEvery(checkpoint, CHECKPOINT_EVERY)]
     with stop_signals() as stop:
         try:
-            if setup.view == "independent":
-                _learn_independent(models, envs, total, setup.phase_steps, score_cb, per_step, progress_bar)
-            else:
-                from stable_baselines3.common.callbacks import CallbackList
-
-                models[0].learn(
-                    max(total - models[0].num_timesteps, 0),
-                    callback=CallbackList(per_step),
-                    progress_bar=progress_bar,
-                    tb_log_name="run",
-                    reset_num_timesteps=resume is None,
-                )
+            learner.learn(
+                max(total - learner.num_timesteps, 0),
+                callback=CallbackList([*run_callbacks, *own_callbacks, *(callbacks or [])]),
+                progress_bar=progress_bar,
+                tb_log_name="run",
+                reset_num_timesteps=resume is None,
+            )
         except Interrupted:
             raise  # a second Ctrl-C or SIGTERM: out at once, the last complete checkpoint stays
         except BaseException as error:
@@ -383,13 +402,14 @@ def train(
         if stop.signum is not None:
             if verbose:
                 print(
-                    f"{signal.Signals(stop.signum).name}: stopped at {sum(m.num_timesteps for m in models)} "
+                    f"{signal.Signals(stop.signum).name}: stopped at {learner.num_timesteps} "
                     f"timesteps; checkpoint and models saved in {run.dir}. Continue: python -m "
                     f"sb3_tennis.train --resume {run.dir}",
                     file=sys.stderr,
                 )
             raise Interrupted(stop.signum)
     t = score_cb.tracker
+    stopped_by = "solved" if setup.stop_on_solved and t.solved else caps.reached
     summary = {
         "run": str(run.dir),
         "view": setup.view,
@@ -399,46 +419,15 @@ def train(
         "solved_at": t.solved_at,
         "episodes": t.episodes,
         "env_steps": score_cb.env_steps,
-        "timesteps": sum(int(m.num_timesteps) for m in models),
-        "gradient_steps": sum(int(m._n_updates) for m in models),
+        "timesteps": int(learner.num_timesteps),
+        "gradient_steps": gradient_steps(),
         "wall_clock": round(score_cb.wall_clock(), 1),
         "this_session_s": round(time.perf_counter() - start, 1),
         "best_mean": None if t.best_mean == float("-inf") else round(t.best_mean, 4),
+        "stopped_by": stopped_by or ("budget" if learner.num_timesteps >= total else "callback"),
     }
+    run.write_summary(summary)
     return summary
-
-
-def _learn_independent(models, envs, total, phase_steps, score_cb, callbacks, progress_bar) -> None:
-    """Two learners, each against a frozen copy of the other, in alternating phases of
-    ``phase_steps`` timesteps each (learner 0 first)."""
-    from stable_baselines3.common.callbacks import CallbackList
-    from tqdm.auto import tqdm
-
-    from sb3_tennis.wrappers import FrozenPolicy
-
-    bar = tqdm(total=total, disable=not progress_bar, desc="independent learners")
-    bar.update(sum(m.num_timesteps for m in models))
-    while sum(m.num_timesteps for m in models) < total and not (
-        score_cb.stop_on_solved and score_cb.tracker.solved
-    ):
-        for i in (0, 1):
-            envs[i].env_method("set_opponent", FrozenPolicy.from_model(models[1 - i]))
-            before = models[i].num_timesteps
-            remaining = total - sum(m.num_timesteps for m in models)
-            if remaining <= 0:
-                break
-            models[i].learn(
-                min(phase_steps, remaining),
-                callback=CallbackList(callbacks),
-                reset_num_timesteps=False,
-                tb_log_name=f"run_player_{i}",
-            )
-            bar.update(models[i].num_timesteps - before)
-            stopped = models[i].num_timesteps - before < min(phase_steps, remaining)  # by a callback
-            if stopped or (score_cb.stop_on_solved and score_cb.tracker.solved):
-                bar.close()
-                return
-    bar.close()
 
 
 RESUME_FLAGS = ("view", "algo", "obs", "seed", "config", "out", "phase_steps")  # refused with --resume
@@ -465,10 +454,14 @@ def main(argv: list[str] | None = None) -> None:
         default=None,
         metavar="RUN_DIR",
         help="continue a run from its checkpoint, with its own setup; takes --total-timesteps (a new "
-        "budget), --no-stop and --no-progress-bar",
+        "budget), --max-episodes, --max-seconds, --no-stop and --no-progress-bar",
     )
     parser.add_argument("--no-stop", action="store_true", help="keep training after solving")
     parser.add_argument("--phase-steps", type=int, help="independent view: steps per phase (default 2000)")
+    parser.add_argument("--max-episodes", type=int, default=None, help="stop after this many episodes")
+    parser.add_argument(
+        "--max-seconds", type=float, default=None, help="stop after this many seconds of training"
+    )
     parser.add_argument("--no-progress-bar", action="store_true")
     args = parser.parse_args(argv)
     if args.resume is not None:
@@ -477,9 +470,15 @@ def main(argv: list[str] | None = None) -> None:
         if given:
             parser.error(
                 f"--resume continues {args.resume} with its own setup (run.yml): {', '.join(given)} "
-                "cannot be given; it takes --total-timesteps (a new budget), --no-stop and --no-progress-bar"
+                "cannot be given; it takes --total-timesteps (a new budget), --no-stop and --no-progress-bar "
+                "(and --max-episodes, --max-seconds)"
             )
-        setup = Setup(total_timesteps=args.total_timesteps, stop_on_solved=not args.no_stop)
+        setup = Setup(
+            total_timesteps=args.total_timesteps,
+            stop_on_solved=not args.no_stop,
+            max_episodes=args.max_episodes,
+            max_seconds=args.max_seconds,
+        )
     else:
         defaults = Setup()
         setup = Setup(
@@ -491,6 +490,8 @@ def main(argv: list[str] | None = None) -> None:
             args.total_timesteps,
             not args.no_stop,
             defaults.phase_steps if args.phase_steps is None else args.phase_steps,
+            args.max_episodes,
+            args.max_seconds,
         )
     try:
         summary = train(

@@ -7,7 +7,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from sb3_tennis.core import DONE, TennisCourts
+from sb3_tennis.core import DONE, MAX_CYCLES, OBSERVE_BALL_VELOCITY, TennisCourts
 from sb3_tennis.wrappers.common import check_obs_mode, episode_info
 
 
@@ -20,8 +20,8 @@ class CourtEnv(gym.Env):
     def __init__(
         self,
         obs: str = "local",
-        max_cycles: int = 1001,
-        observe_ball_velocity: bool = False,
+        max_cycles: int = MAX_CYCLES,
+        observe_ball_velocity: bool = OBSERVE_BALL_VELOCITY,
         render_mode: str | None = None,
     ) -> None:
         if render_mode not in (None, *self.metadata["render_modes"]):

@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from sb3_tennis.core import MAX_CYCLES, OBSERVE_BALL_VELOCITY
 from sb3_tennis.wrappers.common import agent_observations, obs_size
 from sb3_tennis.wrappers.court_env import CourtEnv
 
@@ -30,8 +31,8 @@ class TennisJointEnv(CourtEnv):
     def __init__(
         self,
         obs: str = "local",
-        max_cycles: int = 1001,
-        observe_ball_velocity: bool = False,
+        max_cycles: int = MAX_CYCLES,
+        observe_ball_velocity: bool = OBSERVE_BALL_VELOCITY,
         render_mode: str | None = None,
     ) -> None:
         super().__init__(obs, max_cycles, observe_ball_velocity, render_mode)

@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
-from sb3_tennis.core import TennisCourts
+from sb3_tennis.core import MAX_CYCLES, N_COURTS, OBSERVE_BALL_VELOCITY, TennisCourts
 from sb3_tennis.wrappers.common import agent_observations, check_obs_mode, episode_info, obs_size
 
 
@@ -41,10 +41,10 @@ class TennisSharedVecEnv(VecEnv):
 
     def __init__(
         self,
-        n_courts: int = 1,
+        n_courts: int = N_COURTS,
         obs: str = "local",
-        max_cycles: int = 1001,
-        observe_ball_velocity: bool = False,
+        max_cycles: int = MAX_CYCLES,
+        observe_ball_velocity: bool = OBSERVE_BALL_VELOCITY,
         render_mode: str | None = None,
     ) -> None:
         self.obs_mode = check_obs_mode(obs)

@@ -1,0 +1,189 @@
+"""Independent learners: two SB3 models, one per racket, each playing a frozen copy of the other.
+
+:class:`IndependentLearners` is a trainer with the surface of an SB3 model (``learn``,
+``num_timesteps``, ``save``, ``load``), so that the training command has one path for every view.
+It owns the schedule: alternating phases of ``phase_steps`` timesteps per learner (learner 0
+first), and the opponent swaps between them, which take effect on each court at its next episode
+boundary, never inside an episode.
+
+The callbacks given to :meth:`IndependentLearners.learn` see one training: ``on_training_start``
+and ``on_training_end`` once, ``num_timesteps`` the two learners' sum, and ``training_env``,
+``logger`` and ``locals`` those of the learner that is stepping.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback
+
+from sb3_tennis.views import PLAYERS
+
+
+class _Phase(BaseCallback):
+    """The callback of one learner's phase: forwards its steps to the trainer's callback, and puts
+    the pending opponent on each court whose episode has just ended."""
+
+    def __init__(self, trainer: IndependentLearners, index: int, outer: BaseCallback) -> None:
+        super().__init__()
+        self.trainer, self.index, self.outer = trainer, index, outer
+        self.stopped = False
+
+    def _on_rollout_start(self) -> None:
+        self.outer.on_rollout_start()
+
+    def _on_rollout_end(self) -> None:
+        self.outer.on_rollout_end()
+
+    def _on_step(self) -> bool:
+        self.trainer._swap_at_episode_ends(self.index, self.locals.get("dones"))
+        self.outer.update_locals(self.locals)
+        if not self.outer.on_step():
+            self.stopped = True
+        return not self.stopped
+
+
+class IndependentLearners:
+    """Two learners, each in its own VecEnv (a fixed side against a frozen copy of the other).
+
+    :param models: the two SB3 models, learner 0 playing ``player_0``.
+    :param phase_steps: timesteps per learner per phase. A learner's phase ends when its own
+        ``num_timesteps`` reaches the next multiple of it, so a resumed run goes on with the phase
+        it stopped in.
+    :param model_callbacks: per learner, the callbacks that act on that model (action noise,
+        gradient steps, ...: an entry's ``callback`` list, one instance per learner); they are
+        given to each of its phases' ``learn()``, as SB3 runs them for a model trained in several
+        ``learn()`` calls. The callbacks of :meth:`learn` see the whole training instead.
+    """
+
+    names = PLAYERS
+
+    def __init__(
+        self,
+        models: Sequence[BaseAlgorithm],
+        phase_steps: int = 2_000,
+        model_callbacks: Sequence[Sequence[BaseCallback]] = ((), ()),
+    ) -> None:
+        if len(models) != 2:
+            raise ValueError(f"independent learners are two models, got {len(models)}")
+        if int(phase_steps) != phase_steps or phase_steps < 1:
+            raise ValueError(f"phase_steps {phase_steps!r}: expected an integer >= 1")
+        self.models = list(models)
+        self.phase_steps = int(phase_steps)
+        self.model_callbacks = [list(c) for c in model_callbacks]
+        self.current = 0  # the learner whose phase it is
+        self._pending: list[Any] = [None, None]  # the opponent each learner's courts take next
+        self._stale: list[set[int]] = [set(), set()]  # ... on these courts, at their episode's end
+        for i in (0, 1):  # before any episode: at once
+            self._set_opponent(i, range(self.models[i].get_env().num_envs))
+
+    @property
+    def num_timesteps(self) -> int:
+        return sum(int(m.num_timesteps) for m in self.models)
+
+    @property
+    def gradient_steps(self) -> int:
+        return sum(int(m._n_updates) for m in self.models)
+
+    def _frozen(self, i: int) -> Any:
+        from sb3_tennis.wrappers import FrozenPolicy
+
+        return FrozenPolicy.from_model(self.models[1 - i])
+
+    def _set_opponent(self, i: int, courts: Any) -> None:
+        env = self.models[i].get_env()
+        opponent = self._frozen(i)
+        env.env_method("set_opponent", opponent, indices=list(courts))
+
+    def _swap_at_episode_ends(self, i: int, dones: np.ndarray | None) -> None:
+        if not self._stale[i] or dones is None:
+            return
+        ended = [int(k) for k in np.flatnonzero(dones) if int(k) in self._stale[i]]
+        if ended:  # the env has served its next ball: the new opponent plays it from its first step
+            self.models[i].get_env().env_method("set_opponent", self._pending[i], indices=ended)
+            self._stale[i].difference_update(ended)
+
+    def _next_phase(self) -> tuple[int, int]:
+        """Whose turn it is and how many timesteps are left in its phase."""
+        done = [int(m.num_timesteps) // self.phase_steps for m in self.models]
+        i = 0 if done[0] <= done[1] else 1
+        return i, self.phase_steps - int(self.models[i].num_timesteps) % self.phase_steps
+
+    def learn(
+        self,
+        total_timesteps: int,
+        callback: BaseCallback | list[BaseCallback] | None = None,
+        tb_log_name: str = "run",
+        reset_num_timesteps: bool = False,
+        progress_bar: bool = False,
+    ) -> IndependentLearners:
+        """Train ``total_timesteps`` more timesteps (both learners together), phase by phase, until
+        the budget is spent or a callback stops the training."""
+        from tqdm.auto import tqdm
+
+        if isinstance(callback, list):
+            callback = CallbackList(callback)
+        elif callback is None:
+            callback = ConvertCallback(None)
+        if reset_num_timesteps:
+            for m in self.models:
+                m.num_timesteps = 0
+        end = self.num_timesteps + int(total_timesteps)
+        callback.init_callback(self)  # type: ignore[arg-type]  (num_timesteps: the sum)
+        callback.on_training_start(locals(), globals())
+        bar = tqdm(total=end, initial=self.num_timesteps, disable=not progress_bar, desc="independent")
+        try:
+            while self.num_timesteps < end:
+                i, steps = self._next_phase()
+                steps = min(steps, end - self.num_timesteps)
+                self._pending[i] = self._frozen(i)
+                self._stale[i] = set(range(self.models[i].get_env().num_envs))
+                self.current = i
+                phase = _Phase(self, i, callback)
+                before = self.num_timesteps
+                self.models[i].learn(
+                    steps,
+                    callback=CallbackList([phase, *self.model_callbacks[i]]),
+                    reset_num_timesteps=False,
+                    tb_log_name=f"{tb_log_name}_player_{i}",
+                )
+                bar.update(self.num_timesteps - before)
+                if phase.stopped:
+                    break
+        finally:
+            bar.close()
+        callback.on_training_end()
+        return self
+
+    # --- what SB3 callbacks read from "the model": the stepping learner's ----------------------
+    @property
+    def logger(self) -> Any:
+        return self.models[self.current].logger
+
+    def get_env(self) -> Any:
+        return self.models[self.current].get_env()
+
+    # --- saving ----------------------------------------------------------------------------------
+    def save(self, folder: str | Path) -> list[Path]:
+        """``model_player_0.zip`` and ``model_player_1.zip`` in ``folder``."""
+        folder = Path(folder)
+        paths = [folder / f"model_{name}.zip" for name in self.names]
+        for path, model in zip(paths, self.models):
+            model.save(path)
+        return paths
+
+    @classmethod
+    def load(
+        cls, folder: str | Path, algo_class: type[BaseAlgorithm], envs: Sequence[Any], **kwargs: Any
+    ) -> IndependentLearners:
+        """The learners :meth:`save` wrote in ``folder``, on ``envs`` (one per learner); ``kwargs``
+        as for the constructor."""
+        models = [
+            algo_class.load(Path(folder) / f"model_{name}.zip", env=env, device="cpu")
+            for name, env in zip(cls.names, envs)
+        ]
+        return cls(models, **kwargs)
