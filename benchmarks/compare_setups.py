@@ -38,7 +38,7 @@ Each run is ``sb3_tennis.train.train`` on its own folder ``<out>/<name>/seed<S>/
 ``bench.json`` (the caps it was launched with). An unsolved run stops at the first of three caps:
 ``--cap-timesteps`` (SB3 timesteps, default 2,000,000), ``--cap-episodes`` (default 2,450, the seed
 report's episodes to solve: a run that has not solved by then has missed that bar anyway) and
-``--cap-minutes`` of training (default none), checked by the ``RunCap`` callback after every step.
+``--cap-minutes`` of training (default none): the training's own ``max_episodes`` and ``max_seconds``.
 The benchmark resumes where it stopped: a finished run (solved, or at one of its caps) is skipped,
 an unfinished one continues from its checkpoint (replay buffer and counters included) with
 ``train(..., resume=folder)``, a folder without a checkpoint (a run killed before its first) is
@@ -110,6 +110,8 @@ from typing import Any
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_tennis import views
+from sb3_tennis.core import N_COURTS, CourtSettings
 from sb3_tennis.plot import read_scores
 from sb3_tennis.run import Run, atomic_write
 from sb3_tennis.score import SOLVED_MEAN, SOLVED_WINDOW, ScoreTracker
@@ -122,7 +124,6 @@ DEFAULT_SEEDS = (0, 1, 2, 3, 4)
 DEFAULT_CAP = 2_000_000  # SB3 timesteps per run (the zoo entries' n_timesteps)
 DEFAULT_AFTER_SOLVE = 100  # episodes a solved run keeps training, to see whether it collapses
 COLLAPSE_MEAN = 0.25  # a solved run collapsed if its trailing 100-episode mean later fell below this
-MAX_CYCLES = 1001  # the longest episode, in court steps
 SEED_REPORT_EPISODES = 2450  # the seed report's episodes to solve
 TARGET_EPISODES = 200  # the issue's target for the best setup
 
@@ -226,7 +227,8 @@ class _ScoreWatcher(BaseCallback):
 
 
 class StopAtEpisode(_ScoreWatcher):
-    """Stop a solved run once it has played ``episode`` episodes.
+    """Stop a solved run once it has played ``episode`` episodes. The after-solve phase now gives
+    the training a ``max_episodes`` cap instead; this stays for run.yml files that name it.
 
     For a run trained with ``stop_on_solved=False``: at that episode it sets the run's
     ``TennisScoreCallback.stop_on_solved``, which stops ``learn()`` and the independent view's loop
@@ -243,21 +245,6 @@ class StopAtEpisode(_ScoreWatcher):
             score.stop_on_solved = True
             return False
         return True
-
-
-class RunCap(_ScoreWatcher):
-    """Stop an unsolved run after ``episodes`` episodes or ``seconds`` of training (summed over
-    resumes: the score callback's wall-clock), whichever comes first; None: no such cap."""
-
-    def __init__(self, episodes: int | None = None, seconds: float | None = None, verbose: int = 0) -> None:
-        super().__init__(verbose)
-        self.episodes, self.seconds = episodes, seconds
-
-    def _on_step(self) -> bool:
-        score = self.score_callback
-        out_of_episodes = self.episodes is not None and score.tracker.episodes >= self.episodes
-        out_of_time = self.seconds is not None and score.wall_clock() >= self.seconds
-        return not (out_of_episodes or out_of_time)
 
 
 @dataclass(frozen=True)
@@ -348,10 +335,13 @@ def model_counters(path: Path) -> tuple[int, int]:
 
 
 def checkpoint_counters(folder: Path) -> tuple[int, int]:
-    """Gradient steps and timesteps of the checkpointed model(s), summed over the independent
-    view's two learners. A checkpoint is saved as a whole, so they agree with its state.json."""
+    """Gradient steps and timesteps of the checkpoint, summed over a view's models, as its state.json
+    records them (a checkpoint written before state.json counted gradient steps: from its models)."""
     run = Run(folder)
-    counts = [model_counters(path) for path in run.checkpoint_models(run.checkpoint_state())]
+    state = run.checkpoint_state()
+    if "gradient_steps" in state:
+        return int(state["gradient_steps"]), sum(int(t) for t in state["timesteps"])
+    counts = [model_counters(path) for path in run.checkpoint_models(state)]
     return sum(c[0] for c in counts), sum(c[1] for c in counts)
 
 
@@ -481,6 +471,7 @@ def launch(
         for _ in range(3):  # at most: start or resume, then the after-solve phase, then nothing to do
             if read_state(folder) is None:
                 setup = bench_setup.setup(seed, caps.timesteps)
+                setup.max_episodes, setup.max_seconds = caps.episodes, caps.seconds
                 if smoke:
                     setup.config = smoke_config(bench_setup, folder)
                     setup.phase_steps = SMOKE_PHASE_STEPS
@@ -496,12 +487,15 @@ def launch(
                     if not actions:
                         log(f"{tag} finished ({row['status']}): skipped")
                     break
-                setup = Setup(total_timesteps=kwargs.pop("total_timesteps", caps.timesteps))
+                setup = Setup(
+                    total_timesteps=kwargs.pop("total_timesteps", caps.timesteps),
+                    stop_on_solved=kwargs.pop("stop_on_solved", True),
+                    max_episodes=kwargs.pop("max_episodes", caps.episodes),
+                    max_seconds=float("inf") if action == "after-solve" else caps.seconds,  # no time cap
+                )
             resumes = int(bench.get("resumes", 0)) + actions.count("resumed") + (action == "resumed")
             record = {"setup": bench_setup.name, **caps.record(), "smoke": smoke, "resumes": resumes}
             _write(folder / "bench.json", json.dumps(record))
-            if action != "after-solve":
-                kwargs["callbacks"] = [RunCap(caps.episodes, caps.seconds)]
             log(f"{tag} {action}" + (f": {after_solve} more episodes" if action == "after-solve" else ""))
             summary = train(setup, progress_bar=progress_bar, verbose=verbose, **kwargs)
             actions.append(action)
@@ -521,8 +515,8 @@ def _record_solve(folder: Path) -> None:
 
 def _next_step(folder: Path, row: dict[str, Any], caps: Caps, after_solve: int) -> tuple[str, dict[str, Any]]:
     """What a checkpointed run needs next: ``skipped`` (nothing), ``resumed`` (towards the caps:
-    timesteps, episodes, seconds) or ``after-solve`` (run.yml switched to train on past the
-    solve, up to an episode)."""
+    timesteps, episodes, seconds) or ``after-solve`` (on past the solve, up to an episode: the
+    resumed training's ``stop_on_solved=False`` and ``max_episodes``)."""
     if not row["solved"]:
         return ("skipped", {}) if caps.reached(row) else ("resumed", {"resume": folder})
     if not (folder / "solve.json").exists():
@@ -531,20 +525,16 @@ def _next_step(folder: Path, row: dict[str, Any], caps: Caps, after_solve: int) 
     if after_solve <= 0 or row["episodes"] >= target:
         return "skipped", {}
     doc = Run(folder).read()
-    doc["setup"]["stop_on_solved"] = False
-    doc["hyperparams"]["callback"] = [
-        *callback_list(doc["hyperparams"].get("callback")),
-        {STOP_CALLBACK: {"episode": target}},
-    ]
-    Run(folder).write_setup(doc)
     # Bounded by episodes, not by the cap: with n courts in parallel, after_solve more episodes take
     # at most (after_solve + n) * MAX_CYCLES court steps, and a court step is at most 2 timesteps
     # (the shared view's two rows).
     hp = doc["hyperparams"]
-    courts = int(hp.get("n_envs", 1)) * int((hp.get("env_kwargs") or {}).get("n_courts", 1))
-    courts *= 2 if row["view"] == "independent" else 1
-    budget = row["timesteps"] + 2 * MAX_CYCLES * (after_solve + courts)
-    return "after-solve", {"resume": folder, "total_timesteps": budget}
+    court = CourtSettings.of(hp.get("env_kwargs"))
+    courts = int(hp.get("n_envs", 1)) * int((hp.get("env_kwargs") or {}).get("n_courts", N_COURTS))
+    courts *= views.get(row["view"]).models
+    budget = row["timesteps"] + 2 * court.max_cycles * (after_solve + courts)
+    after = {"total_timesteps": budget, "stop_on_solved": False, "max_episodes": target}
+    return "after-solve", {"resume": folder, **after}
 
 
 # --- the report ------------------------------------------------------------------------------------

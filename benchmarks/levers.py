@@ -30,7 +30,6 @@ if str(ROOT) not in sys.path:  # run as a script: benchmarks/ is then not import
 
 from benchmarks.compare_setups import (  # noqa: E402
     SEED_REPORT_EPISODES,
-    RunCap,
     _median_with_unsolved,
     _num,
     read_csv,
@@ -172,13 +171,9 @@ def run_variant(name: str, seed: int, out: Path, cap_episodes: int, cap_seconds:
         for k, d in (("view", "shared"), ("algo", "ddpg"), ("obs", "local"), ("entry", None))
     )
     config.write_text(yaml.safe_dump({name: {**base_entry(view, algo, entry), **overrides}}, sort_keys=False))
-    summary = train(
-        Setup(view, algo, obs, seed=seed, config=f"{config}:{name}", total_timesteps=10**8),
-        out=folder,
-        progress_bar=False,
-        verbose=0,
-        callbacks=[RunCap(cap_episodes, cap_seconds)],
-    )
+    setup = Setup(view, algo, obs, seed=seed, config=f"{config}:{name}", total_timesteps=10**8)
+    setup.max_episodes, setup.max_seconds = cap_episodes, cap_seconds
+    summary = train(setup, out=folder, progress_bar=False, verbose=0)
     row = {"variant": name, "seed": seed, **{k: summary.get(k) for k in COLUMNS[2:]}}
     path = out / "levers.csv"
     new = not path.exists()

@@ -27,8 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from sb3_tennis import pretrained
-from sb3_tennis.core import AGENT_A, AGENT_B
-from sb3_tennis.evaluate import EPISODES, SEED, CourtPolicy, evaluate, load_court_policy
+from sb3_tennis.core import AGENT_A, AGENT_B, CourtSettings
+from sb3_tennis.evaluate import EPISODES, SEED, CourtPolicy, court_of, evaluate, load_court_policy
 
 Player = CourtPolicy | str | Path  # a court policy, or what load_court_policy takes
 AXES = ("racket A (player_1, left)", "racket B (player_0, right)")  # rows, columns
@@ -121,7 +121,7 @@ def crossplay(
     players: Mapping[str, Player] | Sequence[Player],
     episodes: int = EPISODES,
     seed: int = SEED,
-    max_cycles: int = 1001,
+    court: CourtSettings | None = None,
 ) -> CrossPlay:
     """Play every policy of ``players`` as racket A with every one as racket B.
 
@@ -129,6 +129,10 @@ def crossplay(
     (:data:`sb3_tennis.evaluate.CourtPolicy`), named by a mapping's keys or, in a sequence, by the
     paths without the folders they all share (``policy 1``, ... for court policies). Every player
     is loaded, and refused if it cannot be, before any episode is played.
+
+    The pairs play on ``court``, by default the court the runs were trained on; runs trained on
+    different courts (``max_cycles``, ``observe_ball_velocity``) are refused in one matrix, unless
+    ``court`` says which one to play on.
     """
     if int(episodes) != episodes or episodes < 1:
         raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
@@ -148,7 +152,16 @@ def crossplay(
     if repeated:
         raise ValueError(f"players given more than once: {repeated}")
     policies = [p if callable(p) else load_court_policy(p) for p in items]
-    scores = [[evaluate(paired(a, b), int(episodes), seed, max_cycles) for b in policies] for a in policies]
+    if court is None:
+        courts = {n: c for n, p in zip(names, policies) if (c := court_of(p)) is not None}
+        if len(set(courts.values())) > 1:
+            listed = "; ".join(f"{n}: {c.kwargs()}" for n, c in courts.items())
+            raise ValueError(
+                f"the players were trained on different courts ({listed}): cross-play plays every pair "
+                "on one court; compare runs of one court setting, or name the court to play on"
+            )
+        court = next(iter(courts.values()), CourtSettings())
+    scores = [[evaluate(paired(a, b), int(episodes), seed, court) for b in policies] for a in policies]
     return CrossPlay(tuple(names), np.array(scores), seed)
 
 

@@ -5,7 +5,8 @@
     python -m sb3_tennis.evaluate pretrained:maddpg            # a policy shipped in the package
 
 The policies act deterministically. The episodes are played on a batch of courts at once (court i
-seeded with ``seed + i``), so 100 full-length episodes take seconds.
+seeded with ``seed + i``), so 100 full-length episodes take seconds, on the court the policy was
+trained on (its run's ``max_cycles`` and ``observe_ball_velocity``).
 """
 
 from __future__ import annotations
@@ -15,11 +16,12 @@ import json
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from sb3_tennis import pretrained
-from sb3_tennis.core import TennisCourts
+from sb3_tennis.core import CourtSettings
 from sb3_tennis.run import Run
 from sb3_tennis.score import episode_score
 from sb3_tennis.tennis import AGENTS
@@ -49,24 +51,57 @@ def joint_policy(policy) -> CourtPolicy:
     return lambda obs: np.asarray(policy(obs.reshape(obs.shape[0], -1)), np.float32).reshape(-1, 2, 2)
 
 
+def run_court(run: Run) -> CourtSettings:
+    """The court a run was trained on: run.yml's ``court``, or its entry's env_kwargs."""
+    doc = run.read()
+    if isinstance(doc.get("court"), dict):
+        return CourtSettings(**doc["court"])
+    return CourtSettings.of((doc.get("hyperparams") or {}).get("env_kwargs"))
+
+
+def model_court(path: Path) -> CourtSettings:
+    """The court a model file was trained on: its record if it is a shipped policy, else the default."""
+    try:
+        meta = pretrained.read_info(path)
+    except ValueError:
+        return CourtSettings()
+    if isinstance(meta.get("court"), dict):
+        return CourtSettings(**meta["court"])
+    return CourtSettings.of((meta.get("hyperparams") or {}).get("env_kwargs"))
+
+
 def load_court_policy(path: str | Path) -> CourtPolicy:
     """A run folder (its run.yml says the view), a single model .zip (the view is read from its
     spaces: a 4-d action is the joint view, a 2-d one a model shared by both rackets) or
-    ``pretrained:NAME`` (:mod:`sb3_tennis.pretrained`)."""
-    from sb3_tennis.wrappers import FrozenPolicy
-
+    ``pretrained:NAME`` (:mod:`sb3_tennis.pretrained`). The policy's ``court`` attribute is the
+    :class:`~sb3_tennis.core.CourtSettings` it was trained on, which :func:`evaluate` plays on."""
     path = Path(pretrained.resolve(path))
     if path.is_dir():
         run = Run(path)
-        setup = run.setup()
-        names = run.models()
-        for name in names:
-            if not name.is_file():
-                raise ValueError(f"run {str(path)!r} has no {name.name}: has it finished training?")
-        policies = [FrozenPolicy.load(n) for n in names]
-        if setup["view"] == "joint":
-            return joint_policy(policies[0])
-        return racket_policy(policies if len(policies) == 2 else policies * 2, setup["obs"])
+        policy = _run_policy(run)
+        policy.court = run_court(run)  # type: ignore[attr-defined]
+        return policy
+    policy = _model_policy(path)
+    policy.court = model_court(path)  # type: ignore[attr-defined]
+    return policy
+
+
+def _run_policy(run: Run) -> CourtPolicy:
+    from sb3_tennis.wrappers import FrozenPolicy
+
+    names = run.models()
+    for name in names:
+        if not name.is_file():
+            raise ValueError(f"run {str(run.dir)!r} has no {name.name}: has it finished training?")
+    policies = [FrozenPolicy.load(n) for n in names]
+    if run.view().n_actions == 4:
+        return joint_policy(policies[0])
+    return racket_policy(policies if len(policies) == 2 else policies * 2, run.setup()["obs"])
+
+
+def _model_policy(path: Path) -> CourtPolicy:
+    from sb3_tennis.wrappers import FrozenPolicy
+
     policy = FrozenPolicy.load(path)
     act_dim, obs_dim = policy.action_space.shape[0], policy.observation_space.shape[0]
     if act_dim == 4 and obs_dim == 48:
@@ -76,11 +111,20 @@ def load_court_policy(path: str | Path) -> CourtPolicy:
     raise ValueError(f"{str(path)!r}: a model with obs {obs_dim} / action {act_dim} is no Tennis policy")
 
 
-def evaluate(policy: CourtPolicy, episodes: int = 100, seed: int = 0, max_cycles: int = 1001) -> list[float]:
-    """Scores of ``episodes`` episodes, one per court, played side by side."""
+def court_of(policy: Callable[..., Any]) -> CourtSettings | None:
+    """The court a policy of :func:`load_court_policy` was trained on (None: not known)."""
+    return getattr(policy, "court", None)
+
+
+def evaluate(
+    policy: CourtPolicy, episodes: int = 100, seed: int = 0, court: CourtSettings | None = None
+) -> list[float]:
+    """Scores of ``episodes`` episodes, one per court, played side by side on ``court`` (default: the
+    one the policy was trained on, see :func:`load_court_policy`, else the default court)."""
     if int(episodes) != episodes or episodes < 1:
         raise ValueError(f"episodes {episodes!r}: expected an integer >= 1 (one court per episode)")
-    courts = TennisCourts(episodes, max_cycles, autoreset=True)
+    court = court or court_of(policy) or CourtSettings()
+    courts = court.courts(episodes, autoreset=True)
     obs = courts.reset(seed=seed)
     scores: list[float | None] = [None] * episodes
     while any(s is None for s in scores):
@@ -98,6 +142,7 @@ def dict_policy(policy: CourtPolicy) -> Callable[[dict], dict]:
         actions = policy(np.stack([obs[a] for a in AGENTS])[None])[0]
         return {a: actions[k] for k, a in enumerate(AGENTS)}
 
+    act.court = court_of(policy)  # type: ignore[attr-defined]
     return act
 
 
@@ -126,6 +171,7 @@ def main(argv: list[str] | None = None) -> None:
         "min": min(scores),
         "max": max(scores),
         "solved": bool(np.mean(scores) >= 0.5),
+        "court": (court_of(policy) or CourtSettings()).kwargs(),
     }
     if args.video:
         from sb3_tennis.video import record_match

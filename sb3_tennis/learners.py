@@ -78,8 +78,6 @@ class IndependentLearners:
         self.current = 0  # the learner whose phase it is
         self._pending: list[Any] = [None, None]  # the opponent each learner's courts take next
         self._stale: list[set[int]] = [set(), set()]  # ... on these courts, at their episode's end
-        for i in (0, 1):  # before any episode: at once
-            self._set_opponent(i, range(self.models[i].get_env().num_envs))
 
     @property
     def num_timesteps(self) -> int:
@@ -94,10 +92,15 @@ class IndependentLearners:
 
         return FrozenPolicy.from_model(self.models[1 - i])
 
-    def _set_opponent(self, i: int, courts: Any) -> None:
-        env = self.models[i].get_env()
-        opponent = self._frozen(i)
-        env.env_method("set_opponent", opponent, indices=list(courts))
+    def _new_opponent(self, i: int) -> None:
+        """A frozen copy of the other learner as learner ``i``'s opponent: at once where no episode
+        is under way (its env is reset when learn() starts), else on each court's next serve."""
+        env, opponent = self.models[i].get_env(), self._frozen(i)
+        if self.models[i]._last_obs is None:
+            env.env_method("set_opponent", opponent)
+            self._pending[i], self._stale[i] = None, set()
+        else:
+            self._pending[i], self._stale[i] = opponent, set(range(env.num_envs))
 
     def _swap_at_episode_ends(self, i: int, dones: np.ndarray | None) -> None:
         if not self._stale[i] or dones is None:
@@ -140,8 +143,7 @@ class IndependentLearners:
             while self.num_timesteps < end:
                 i, steps = self._next_phase()
                 steps = min(steps, end - self.num_timesteps)
-                self._pending[i] = self._frozen(i)
-                self._stale[i] = set(range(self.models[i].get_env().num_envs))
+                self._new_opponent(i)
                 self.current = i
                 phase = _Phase(self, i, callback)
                 before = self.num_timesteps
@@ -166,6 +168,10 @@ class IndependentLearners:
 
     def get_env(self) -> Any:
         return self.models[self.current].get_env()
+
+    @property
+    def policy(self) -> Any:
+        return self.models[self.current].policy
 
     # --- saving ----------------------------------------------------------------------------------
     def save(self, folder: str | Path) -> list[Path]:

@@ -95,8 +95,10 @@ def export(run: str | Path, name: str, to: str | Path | None = None, force: bool
     import numpy as np
     import yaml
 
-    from sb3_tennis.evaluate import EPISODES, SEED, evaluate, load_court_policy
+    from sb3_tennis import views
+    from sb3_tennis.evaluate import EPISODES, SEED, evaluate, load_court_policy, run_court
     from sb3_tennis.plot import read_scores
+    from sb3_tennis.run import Run
     from sb3_tennis.score import ScoreTracker
     from sb3_tennis.train import algorithms
 
@@ -109,10 +111,11 @@ def export(run: str | Path, name: str, to: str | Path | None = None, force: bool
         raise ValueError(f"{str(run)!r} holds no run (no run.yml)")
     doc = yaml.safe_load((run / "run.yml").read_text())
     setup = doc["setup"]
-    if setup["view"] == "independent":
+    if views.get(setup["view"]).models != 1:
         raise ValueError(
-            f"run {str(run)!r} is of the independent view (two models); a pretrained policy is one model"
+            f"run {str(run)!r} is of the {setup['view']} view (two models); a pretrained policy is one model"
         )
+    court = run_court(Run(run))
     model_file = run / "model.zip"
     if not model_file.is_file():
         raise ValueError(f"run {str(run)!r} has no model.zip: has it finished training?")
@@ -130,11 +133,12 @@ def export(run: str | Path, name: str, to: str | Path | None = None, force: bool
     tmp = target.with_name(f".{target.name}.tmp")  # not *.zip: never listed by names()
     try:
         model.save(tmp, exclude=TRAINING_STATE)
-        scores = evaluate(load_court_policy(tmp), EPISODES, SEED)  # the file as it will be shipped
+        scores = evaluate(load_court_policy(tmp), EPISODES, SEED, court)  # the file as it will be shipped
         meta = {
             **setup,
             "entry": doc.get("entry"),
             "hyperparams": doc.get("hyperparams"),
+            "court": court.kwargs(),
             "solved_at": tracker.solved_at,
             "training_episodes": tracker.episodes,
             "training_timesteps": int(model.num_timesteps),

@@ -90,8 +90,8 @@ class Setup:
                 raise ValueError(f"{name} {value!r}: expected an integer >= {low}")
         seconds = self.max_seconds
         number = isinstance(seconds, (int, float)) and not isinstance(seconds, bool)
-        if seconds is not None and not (number and seconds > 0):
-            raise ValueError(f"max_seconds {seconds!r}: expected a number > 0")
+        if seconds is not None and not (number and seconds >= 0):
+            raise ValueError(f"max_seconds {seconds!r}: expected a number >= 0")
         view.check(self.obs)
         if self.algo == "maddpg" and view.n_actions != 4:
             raise ValueError(f"maddpg trains on the joint view (it needs its agent split), not {self.view!r}")
@@ -342,7 +342,8 @@ def train(
                 raise ValueError(f"bad hyperparameters for {setup.algo}: {e}") from e
         if overwrite:
             run.clear()
-        run.write_setup({"setup": vars(setup), "entry": entry_name, "hyperparams": entry})
+        court = court_settings(hp).kwargs()
+        run.write_setup({"setup": vars(setup), "entry": entry_name, "hyperparams": entry, "court": court})
         score_cb = TennisScoreCallback(setup.stop_on_solved, csv_path=run.scores_csv)
     score_cb.verbose = verbose
     caps = StopAtCaps(score_cb, setup.max_episodes, setup.max_seconds)

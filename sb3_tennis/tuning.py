@@ -55,6 +55,7 @@ import optuna
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_tennis import views
 from sb3_tennis.run import Run
 from sb3_tennis.score import ScoreTracker
 from sb3_tennis.train import ENV_IDS, OBS, VIEWS, Setup, algorithms, stop_signals, zoo_config_path
@@ -81,7 +82,7 @@ NET_ARCHS = {"small": [64, 64], "medium": [128, 128], "big": [256, 256], "funnel
 
 def _parallel_params(trial: optuna.Trial, view: str) -> tuple[dict[str, Any], int]:
     """Courts per VecEnv (shared view) or envs per VecEnv (the gym views), and the VecEnv's rows."""
-    if view == "shared":
+    if views.get(view).vec_env:
         n_courts = trial.suggest_categorical("n_courts", [1, 2, 4, 8])
         return {"env_kwargs": {"n_courts": n_courts}}, 2 * n_courts
     n_envs = trial.suggest_categorical("n_envs", [1, 2, 4, 8])
@@ -276,7 +277,7 @@ class TrialReportCallback(BaseCallback):
                 p.tracker.add(score)
         while p.due():
             p.record_point()
-        return len(p.curve) < p.points  # the budget is spent (the independent view's phases overrun it)
+        return len(p.curve) < p.points  # the budget is spent (a last step of n_envs rows can pass it)
 
 
 @dataclass(frozen=True)

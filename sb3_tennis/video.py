@@ -17,6 +17,7 @@ import numpy as np
 from PIL import Image
 
 from sb3_tennis import pretrained
+from sb3_tennis.core import CourtSettings
 from sb3_tennis.score import episode_score
 from sb3_tennis.tennis import AGENTS, TennisParallelEnv
 
@@ -68,9 +69,11 @@ def record_match(
 ) -> list[float]:
     """Play ``episodes`` episodes with ``policy`` (random if None), write them to the GIF at
     ``path`` and return their scores. ``max_steps`` cuts each episode short (for small GIFs); the
-    score is then that of the part played."""
+    score is then that of the part played. Without ``env``, the court is the one the policy was
+    trained on (its ``court`` attribute, see :func:`sb3_tennis.evaluate.load_court_policy`)."""
     path = check_video_path(path)
-    env = env or TennisParallelEnv(render_mode="rgb_array")
+    court = getattr(policy, "court", None) or CourtSettings()
+    env = env or TennisParallelEnv(render_mode="rgb_array", **court.kwargs())
     if env.render_mode != "rgb_array":
         raise ValueError(f"the env must have render_mode='rgb_array', got {env.render_mode!r}")
     policy = policy or random_policy(seed)

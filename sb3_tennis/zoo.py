@@ -66,10 +66,14 @@ from rl_zoo3.exp_manager import ExperimentManager
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 
+from sb3_tennis import views
 from sb3_tennis.config import Hyperparams, parse_expression, read_entry, resolve
+from sb3_tennis.core import N_COURTS
 from sb3_tennis.train import ENV_IDS, algorithms, build_callbacks, make_env, zoo_config_path
 
 SHARED_ID, INDEPENDENT_ID, JOINT_ID = ENV_IDS["shared"], ENV_IDS["independent"], ENV_IDS["joint"]
+NOT_GYM = [v.env_id for v in views.REGISTRY.values() if not v.gym_make]  # registered only to explain
+ONE_MODEL = [v.env_id for v in views.REGISTRY.values() if v.models == 1]  # what rl_zoo3 can train
 COMMANDS = ("train", "enjoy", "record_video")
 SCHEDULE_KEYS = ("learning_rate",)  # the keys rl_zoo3 turns into schedules for DDPG/TD3-like algorithms
 
@@ -140,7 +144,8 @@ def split_entry_spec(spec: str | None) -> tuple[str | None, str | None]:
 
 
 def n_actions(env_id: str) -> int:
-    return 4 if env_id == JOINT_ID else 2
+    view = views.of_env_id(env_id)
+    return view.n_actions if view else 2
 
 
 class TennisExperimentManager(ExperimentManager):
@@ -179,7 +184,7 @@ class TennisExperimentManager(ExperimentManager):
     def _preprocess_hyperparams(self, hyperparams: dict[str, Any]):
         out = super()._preprocess_hyperparams(hyperparams)
         if self.env_name.gym_id == SHARED_ID:
-            self.n_envs = 2 * int(self.env_kwargs.get("n_courts", 1))
+            self.n_envs = 2 * int(self.env_kwargs.get("n_courts", N_COURTS))
         return out
 
     def create_envs(self, n_envs: int, eval_env: bool = False, no_log: bool = False) -> VecEnv:
@@ -254,9 +259,7 @@ def _wrapper_chain(wrap: Callable[[gym.Env], gym.Env] | None, env_id: str) -> li
     """The wrappers ``wrap`` puts on a fresh env of the view (outermost first), with their settings."""
     if wrap is None:
         return []
-    from sb3_tennis.wrappers import TennisJointEnv, TennisSelfPlayEnv
-
-    base = TennisJointEnv() if env_id == JOINT_ID else TennisSelfPlayEnv()
+    base = (views.of_env_id(env_id) or views.get(views.DEFAULT)).env_type()()
     env, chain = wrap(base), []
     while env is not base and isinstance(env, gym.Wrapper):
         plain = {k: v for k, v in vars(env).items() if isinstance(v, (bool, int, float, str))}
@@ -371,13 +374,13 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(f"usage: python -m sb3_tennis.zoo {{{','.join(COMMANDS)}}} [rl_zoo3 arguments]\n\n{__doc__}")
     command, args = argv[0], argv[1:]
     opts, _ = _peek(args)
-    if opts.env == INDEPENDENT_ID:
+    if opts.env in NOT_GYM and opts.env not in ONE_MODEL:
         sys.exit(f"error: {independent_message(opts.algo)}")
     if command == "train":
         path, name = split_entry_spec(opts.conf_file)
         if name is not None and opts.env is None:
             sys.exit(f"error: --conf-file {opts.conf_file} names an entry: choose its view with --env, "
-                     f"one of {[i for i in ENV_IDS.values() if i != INDEPENDENT_ID]}")  # fmt: skip
+                     f"one of {ONE_MODEL}")  # fmt: skip
         default_conf = zoo_config_path(opts.algo)
         if opts.conf_file is None and opts.env in ENV_IDS.values():
             if not default_conf.is_file():

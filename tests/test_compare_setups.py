@@ -126,9 +126,7 @@ def test_an_unfinished_run_continues_from_its_checkpoint(tmp_path, spy):
     lines = (folder / "scores.csv").read_text().splitlines()
 
     assert cs.launch(setup, 0, tmp_path, caps=cs.Caps(400), **quiet) == "resumed"  # a higher cap: it goes on
-    caps = spy[-1].pop("callbacks")
-    assert spy[-1] == {"resume": folder, "progress_bar": False, "verbose": 0}
-    assert [type(c) for c in caps] == [cs.RunCap] and caps[0].episodes is None and caps[0].seconds is None
+    assert spy[-1] == {"resume": folder, "progress_bar": False, "verbose": 0}  # caps: the setup's own
     second = cs.read_run(folder)
     assert second["status"] == "capped" and second["timesteps"] == 400 and second["cap"] == 400
     assert second["resumes"] == 1
@@ -214,8 +212,10 @@ def test_after_solve_trains_on_that_many_episodes_and_keeps_the_solve(tmp_path, 
     assert row["timesteps_to_solve"] == solved["timesteps"] < row["timesteps"]
     assert row["collapsed"] is False and row["min_mean_after_solve"] > 0.5
     doc = yaml.safe_load((folder / "run.yml").read_text())
-    assert doc["setup"]["stop_on_solved"] is False
-    assert {cs.STOP_CALLBACK: {"episode": 105}} in doc["hyperparams"]["callback"]
+    assert doc["setup"]["stop_on_solved"] is False and doc["setup"]["max_episodes"] == 105
+    assert cs.STOP_CALLBACK not in str(
+        doc["hyperparams"].get("callback")
+    )  # run.yml's entry is left as it was
 
     calls = len(spy)
     assert cs.launch(setup, 0, tmp_path, after_solve=5, **quiet) == "skipped"

@@ -25,8 +25,7 @@ def test_a_variant_trains_the_base_entry_with_its_overrides(tmp_path, monkeypatc
     base = levers.base_entry()
     assert written == {**base, "env_kwargs": {"n_courts": 2}} and "obs" not in written
     assert kwargs["out"] == tmp_path / "full-2courts" / "seed3"
-    (cap,) = kwargs["callbacks"]
-    assert (cap.episodes, cap.seconds) == (50, 7)
+    assert (setup.max_episodes, setup.max_seconds) == (50, 7) and "callbacks" not in kwargs
     assert row["solved_at"] == 321 and row["variant"] == "full-2courts"
     rows = list(csv.DictReader(open(tmp_path / "levers.csv")))
     assert rows == [{k: str(v) for k, v in row.items()}]

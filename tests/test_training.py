@@ -397,3 +397,66 @@ def test_evaluate_refuses_bad_arguments_before_playing(tmp_path, monkeypatch):
         evaluate.main([str(out), "--video", "x.mp4"])
     with pytest.raises(SystemExit, match=r"--video-steps 0: expected an integer >= 1"):
         evaluate.main([str(out), "--video", "m.gif", "--video-steps", "0"])
+
+
+def test_evaluate_and_the_video_rebuild_the_court_of_the_run(tmp_path, monkeypatch):
+    """A run trained on another court is evaluated and filmed on that court, not on the default one."""
+    from sb3_tennis import core, evaluate, video
+    from sb3_tennis.core import CourtSettings
+    from sb3_tennis.run import Run
+
+    out = tmp_path / "run"
+    config = tiny_config(tmp_path, env_kwargs={"observe_ball_velocity": True, "max_cycles": 300})
+    setup = Setup(view="joint", algo="ddpg", config=config, total_timesteps=200)
+    train(setup, out, progress_bar=False, verbose=0)
+    court = CourtSettings(max_cycles=300, observe_ball_velocity=True)
+    assert Run(out).read()["court"] == {"max_cycles": 300, "observe_ball_velocity": True}
+    policy = evaluate.load_court_policy(out)
+    assert policy.court == court
+
+    built = []
+
+    class Recorded(core.TennisCourts):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            built.append(self)
+
+    monkeypatch.setattr(core, "TennisCourts", Recorded)
+    lengths = []
+    step = Recorded.step
+
+    def recording_step(self, actions):
+        obs, rewards, terminated, truncated = step(self, actions)
+        lengths.extend(self.final_steps[terminated | truncated].tolist())
+        assert (self.final_steps[truncated] == 300).all()  # a time-out on step 300, not 1001
+        return obs, rewards, terminated, truncated
+
+    monkeypatch.setattr(Recorded, "step", recording_step)
+    evaluate.evaluate(policy, episodes=4, seed=3)
+    (played,) = built
+    assert (played.n_courts, played.max_cycles, played.observe_ball_velocity) == (4, 300, True)
+    assert len(lengths) >= 4 and max(lengths) <= 300  # every evaluation episode ends by step 300
+
+    films = []
+    real = video.TennisParallelEnv
+    monkeypatch.setattr(video, "TennisParallelEnv", lambda **kwargs: films.append(kwargs) or real(**kwargs))
+    video.record_match(tmp_path / "match.gif", evaluate.dict_policy(policy), seed=3, max_steps=5)
+    assert films == [{"render_mode": "rgb_array", "max_cycles": 300, "observe_ball_velocity": True}]
+    assert evaluate.evaluate(lambda obs: np.zeros((len(obs), 2, 2), np.float32), 2, 3) != []  # default court
+
+
+def test_crossplay_refuses_runs_of_different_courts():
+    from sb3_tennis.core import CourtSettings
+    from sb3_tennis.crossplay import crossplay
+
+    def player(court):
+        def act(obs):
+            return np.zeros((obs.shape[0], 2, 2), np.float32)
+
+        act.court = court
+        return act
+
+    with pytest.raises(ValueError, match="trained on different courts"):
+        crossplay({"a": player(CourtSettings()), "b": player(CourtSettings(max_cycles=300))}, episodes=1)
+    result = crossplay({"a": player(CourtSettings(max_cycles=5)), "b": player(None)}, episodes=1)
+    assert result.scores.shape[:2] == (2, 2)

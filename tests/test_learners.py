@@ -1,0 +1,129 @@
+"""The registry of views and the independent learners' trainer: phases, opponent swaps at episode
+boundaries only, one training for the callbacks, save and load."""
+
+import numpy as np
+import pytest
+from stable_baselines3 import DDPG
+from stable_baselines3.common.callbacks import BaseCallback
+
+from sb3_tennis import views
+from sb3_tennis.learners import IndependentLearners
+from sb3_tennis.train import DEFAULT_VIEW, ENV_IDS, VIEWS
+
+TINY = dict(learning_starts=20, batch_size=16, buffer_size=2000, policy_kwargs={"net_arch": [8]}, verbose=0)
+
+
+def test_the_registry_is_where_the_views_are_named():
+    assert VIEWS == tuple(views.REGISTRY) == ("shared", "selfplay", "independent", "joint")
+    assert ENV_IDS == {v.name: v.env_id for v in views.REGISTRY.values()} and DEFAULT_VIEW in VIEWS
+    assert [v.name for v in views.REGISTRY.values() if v.gym_make] == ["selfplay", "joint"]
+    assert views.get("independent").model_names == ("player_0", "player_1")
+    assert views.get("joint").model_names == ("",) and not views.get("joint").full_obs
+    assert views.of_env_id("sb3_tennis/TennisJoint-v0") is views.get("joint")
+    with pytest.raises(ValueError, match=r"unknown view 'central'.*'shared'"):
+        views.get("central")
+
+
+@pytest.mark.parametrize(
+    ("view", "kwargs", "match"),
+    [
+        ("shared", {"n_court": 2}, r"env_kwargs 'n_court' of the shared view .*not an argument.*'n_courts'"),
+        ("joint", {"n_courts": 2}, r"'n_courts' of the joint view"),
+        ("joint", {"obs": "local"}, r"'obs' of the joint view .*set by the view itself"),
+        ("independent", {"side": "player_1"}, r"'side' of the independent view .*set by the view itself"),
+    ],
+)
+def test_a_views_build_names_the_key_its_env_does_not_take(view, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        views.get(view).build("local", kwargs)
+
+
+def test_build_gives_each_learner_its_side_and_the_court_settings():
+    env = views.get("independent").build("full", {"max_cycles": 7}, seed=0, n_envs=2, model=1)
+    assert env.get_attr("side_rule") == ["player_1", "player_1"] and env.observation_space.shape == (48,)
+    assert [c.max_cycles for c in env.get_attr("courts")] == [7, 7]
+    shared = views.get("shared").build("local", {"n_courts": 3, "observe_ball_velocity": True})
+    assert shared.num_envs == 6 and shared.courts.observe_ball_velocity
+
+
+class Opponents(BaseCallback):
+    """Records, per step, which courts changed opponent, and which courts ended an episode."""
+
+    def __init__(self):
+        super().__init__()
+        self.changes, self.last = [], None
+
+    def _on_step(self):
+        now = [id(o) for o in self.training_env.get_attr("opponent")]
+        if self.last is not None:
+            changed = [k for k, (a, b) in enumerate(zip(self.last, now)) if a != b]
+            self.changes.append((changed, np.flatnonzero(self.locals["dones"]).tolist()))
+        self.last = now
+        return True
+
+
+class Whole(BaseCallback):
+    """What a callback of the trainer sees."""
+
+    def __init__(self):
+        super().__init__()
+        self.starts = self.ends = 0
+        self.timesteps = []
+
+    def _on_training_start(self):
+        self.starts += 1
+
+    def _on_training_end(self):
+        self.ends += 1
+
+    def _on_step(self):
+        self.timesteps.append(self.num_timesteps)
+        return True
+
+
+def learners(phase_steps, max_cycles=30):
+    view = views.get("independent")
+    envs = [view.build("local", {"max_cycles": max_cycles}, seed=i, n_envs=2, model=i) for i in (0, 1)]
+    models = [DDPG("MlpPolicy", env, seed=i, device="cpu", **TINY) for i, env in enumerate(envs)]
+    watchers = [Opponents(), Opponents()]
+    return IndependentLearners(models, phase_steps, [[watchers[0]], [watchers[1]]]), watchers
+
+
+def test_independent_learners_swap_opponents_only_between_episodes():
+    trainer, watchers = learners(phase_steps=50)  # 50 timesteps: 25 steps of 2 courts, mid-episode
+    whole = Whole()
+    trainer.learn(400, callback=[whole])
+    assert [int(m.num_timesteps) for m in trainer.models] == [200, 200] and trainer.num_timesteps == 400
+    assert (whole.starts, whole.ends) == (1, 1)  # one training, whatever the phases
+    assert whole.timesteps == sorted(whole.timesteps) and whole.timesteps[-1] == 400
+    swaps = 0
+    for w in watchers:
+        for changed, ended in w.changes:
+            assert set(changed) <= set(ended), "an opponent changed inside an episode"
+            swaps += len(changed)
+    assert swaps > 0  # each learner met the other's newer copies
+
+
+def test_a_callback_that_stops_ends_every_phase():
+    trainer, _ = learners(phase_steps=20)
+
+    class StopAt(BaseCallback):
+        def _on_step(self):
+            return self.num_timesteps < 70
+
+    trainer.learn(1000, callback=[StopAt()])
+    assert 70 <= trainer.num_timesteps < 80
+
+
+def test_independent_learners_save_load_and_go_on_with_their_phase(tmp_path):
+    trainer, _ = learners(phase_steps=40)
+    trainer.learn(60)  # learner 0: 40, learner 1: 20 of its first phase
+    assert [int(m.num_timesteps) for m in trainer.models] == [40, 20]
+    paths = trainer.save(tmp_path)
+    assert [p.name for p in paths] == ["model_player_0.zip", "model_player_1.zip"]
+    view = views.get("independent")
+    envs = [view.build("local", {}, seed=i, n_envs=2, model=i) for i in (0, 1)]
+    again = IndependentLearners.load(tmp_path, DDPG, envs, phase_steps=40)
+    assert again.num_timesteps == 60
+    again.learn(20)  # the rest of learner 1's phase
+    assert [int(m.num_timesteps) for m in again.models] == [40, 40]
