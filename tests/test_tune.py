@@ -28,6 +28,7 @@ from sb3_tennis.callbacks import ActionNoiseCallback
 from sb3_tennis.config import accepted_keys, read_entry, resolve
 from sb3_tennis.train import ENV_IDS, VIEWS, algorithms, make_env
 from sb3_tennis.train import main as train_main
+from tests import zoo_reading
 
 ROOT = Path(__file__).resolve().parents[1]
 PG_URL = os.environ.get("TUNE_TEST_POSTGRES", "postgresql://postgres@127.0.0.1:5432/test")
@@ -141,8 +142,10 @@ def test_exported_entry_loads_in_the_config_loader_and_trains(tiny_study, tmp_pa
     assert kwargs["noise_type"] == p["noise_type"] and kwargs["dt"] == 1.0
     assert "TrialReportCallback" not in export.read_text()
     # rl_zoo3 reads it as the project does (the shared view through the project's zoo entry point)
-    rl_zoo3 = zoo.rl_zoo3_reading("td3", ENV_IDS["shared"], export, manager_class=zoo.TennisExperimentManager)
-    assert rl_zoo3 == zoo.project_reading("td3", ENV_IDS["shared"], export)
+    rl_zoo3 = zoo_reading.rl_zoo3_reading(
+        "td3", ENV_IDS["shared"], export, manager_class=zoo.TennisExperimentManager
+    )
+    assert rl_zoo3 == zoo_reading.project_reading("td3", ENV_IDS["shared"], export)
 
     # the training command, as the export's header says, for a tiny budget
     command = next(line for line in export.read_text().splitlines() if line.startswith("# Train: "))
@@ -182,8 +185,8 @@ def test_every_search_space_gives_entries_that_build_a_model(algo, view, tmp_pat
         if view in ("joint", "selfplay") and algo != "maddpg":  # gym views: plain rl_zoo3 reads it alike
             conf = tmp_path / f"{trial.number}.yml"
             conf.write_text(yaml.safe_dump({ENV_IDS[view]: entry}))
-            reading = zoo.rl_zoo3_reading(algo, ENV_IDS[view], conf, manager_class=ExperimentManager)
-            assert reading == zoo.project_reading(algo, ENV_IDS[view], conf)
+            reading = zoo_reading.rl_zoo3_reading(algo, ENV_IDS[view], conf, manager_class=ExperimentManager)
+            assert reading == zoo_reading.project_reading(algo, ENV_IDS[view], conf)
         env.close()
         study.tell(trial, 0.0)
 

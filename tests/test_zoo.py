@@ -17,6 +17,7 @@ from rl_zoo3.exp_manager import ExperimentManager
 from sb3_tennis import zoo
 from sb3_tennis.config import parse_expression
 from sb3_tennis.train import ENV_IDS, Setup, algorithms, train, zoo_config_path
+from tests import zoo_reading
 
 ZOO_DIR = zoo_config_path("ddpg").parent
 BUILTIN_ALGOS = set(rl_zoo3.utils.ALGOS)  # rl_zoo3's own, before any registration
@@ -133,10 +134,10 @@ def test_every_entry_trains_saves_and_replays_through_rl_zoo3(tmp_path, monkeypa
 @pytest.mark.parametrize("algo, name", zoo_entries())
 def test_project_loader_and_rl_zoo3_read_every_entry_alike(algo, name):
     env_id, conf = env_of(algo, name), conf_of(algo, name)
-    ours = zoo.project_reading(algo, env_id, conf)
+    ours = zoo_reading.project_reading(algo, env_id, conf)
     managers = [zoo.TennisExperimentManager] + ([ExperimentManager] if name in VIEW_OF else [])
     for manager in managers:
-        assert zoo.rl_zoo3_reading(algo, env_id, conf, manager_class=manager) == ours, manager
+        assert zoo_reading.rl_zoo3_reading(algo, env_id, conf, manager_class=manager) == ours, manager
     entry = entry_of(algo, name)
     assert ours["algo_kwargs"]["policy_kwargs"] == parse_expression(entry["policy_kwargs"])
     assert ours["n_timesteps"] == int(entry["n_timesteps"]) and ours["n_envs"] == entry.get("n_envs", 1)
@@ -165,9 +166,9 @@ def test_noise_schedules_wrappers_and_expressions_read_alike(tmp_path, env_id):
     }
     conf = tmp_path / "td3.yml"
     conf.write_text(yaml.safe_dump({env_id: entry}))
-    ours = zoo.project_reading("td3", env_id, conf)
+    ours = zoo_reading.project_reading("td3", env_id, conf)
     for manager in (ExperimentManager, zoo.TennisExperimentManager):
-        assert zoo.rl_zoo3_reading("td3", env_id, conf, manager_class=manager) == ours
+        assert zoo_reading.rl_zoo3_reading("td3", env_id, conf, manager_class=manager) == ours
     kwargs = ours["algo_kwargs"]
     assert kwargs["learning_rate"] == pytest.approx([0.002, 0.001, 0.0])
     assert kwargs["train_freq"] == (1, "episode")
@@ -177,8 +178,8 @@ def test_noise_schedules_wrappers_and_expressions_read_alike(tmp_path, env_id):
     assert noise["_sigma"] == pytest.approx([0.3] * n_actions)  # sized by the view's action space
     ((wrapper, settings),) = ours["env_wrappers"]  # rl_zoo3 swaps in its own TimeLimit subclass for both
     assert issubclass(wrapper, gym.wrappers.TimeLimit) and settings["_max_episode_steps"] == 50
-    overridden = zoo.project_reading("td3", env_id, conf, {"batch_size": 16, "gamma": 0.9})
-    assert zoo.rl_zoo3_reading("td3", env_id, conf, {"batch_size": 16, "gamma": 0.9}) == overridden
+    overridden = zoo_reading.project_reading("td3", env_id, conf, {"batch_size": 16, "gamma": 0.9})
+    assert zoo_reading.rl_zoo3_reading("td3", env_id, conf, {"batch_size": 16, "gamma": 0.9}) == overridden
     assert overridden["algo_kwargs"]["batch_size"] == 16 and overridden != ours
 
 
@@ -188,7 +189,7 @@ def test_bad_keys_and_unsafe_expressions_are_refused_before_training(tmp_path):
     bad.write_text(yaml.safe_dump({joint: {"n_timesteps": 100, "learning_rat": 0.1}}))
     accepted = r"unknown hyperparameter\(s\) \['learning_rat'\] for TD3; accepted: \[.*'learning_rate'"
     with pytest.raises(ValueError, match=accepted):
-        zoo.rl_zoo3_reading("td3", joint, bad, manager_class=zoo.TennisExperimentManager)
+        zoo_reading.rl_zoo3_reading("td3", joint, bad, manager_class=zoo.TennisExperimentManager)
     base = ["train", "--algo", "td3", "--env", joint, "-f", str(tmp_path / "logs"), "-n", "100", *FAST]
     with pytest.raises(SystemExit, match=accepted):
         zoo.main([*base, "--conf-file", str(bad)])
