@@ -28,12 +28,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run as a script: benchmarks/ is then not importable by itself
     sys.path.insert(0, str(ROOT))
 
-from benchmarks.compare_setups import (  # noqa: E402
-    SEED_REPORT_EPISODES,
-    _median_with_unsolved,
-    _num,
-    read_csv,
-)
+from benchmarks.matrix import SEED_REPORT_EPISODES  # noqa: E402
+from benchmarks.report import _median_with_unsolved, _num, read_csv  # noqa: E402
 from sb3_tennis.config import read_entry  # noqa: E402
 from sb3_tennis.train import Setup, train, zoo_config_path  # noqa: E402
 

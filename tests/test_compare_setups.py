@@ -11,6 +11,7 @@ from PIL import Image
 from stable_baselines3.common.save_util import load_from_zip_file
 
 from benchmarks import compare_setups as cs
+from benchmarks import matrix
 from sb3_tennis.callbacks import CSV_FIELDS
 from sb3_tennis.train import Run
 
@@ -95,7 +96,7 @@ def test_running_again_skips_finished_runs(smoke, monkeypatch):
     def no_training(*args, **kwargs):
         raise AssertionError("a finished run was trained again")
 
-    monkeypatch.setattr(cs, "train", no_training)
+    monkeypatch.setattr(matrix, "train", no_training)
     printed = run_main(["--smoke", "--out", str(out)])
     assert printed.count("skipped") == len(cs.SETUPS)
     assert {p: p.stat().st_mtime_ns for p in files} == before
@@ -110,8 +111,8 @@ def spy(monkeypatch):
         calls.append(kwargs)
         return real(setup, *args, **kwargs)
 
-    real = cs.train
-    monkeypatch.setattr(cs, "train", recording_train)
+    real = matrix.train  # launch() trains through benchmarks.matrix
+    monkeypatch.setattr(matrix, "train", recording_train)
     return calls
 
 
