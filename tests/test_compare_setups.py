@@ -11,6 +11,7 @@ from PIL import Image
 from stable_baselines3.common.save_util import load_from_zip_file
 
 from benchmarks import compare_setups as cs
+from benchmarks import matrix
 from sb3_tennis.callbacks import CSV_FIELDS
 from sb3_tennis.train import Run
 
@@ -98,7 +99,7 @@ def test_running_again_skips_finished_runs(smoke, monkeypatch):
     def no_training(*args, **kwargs):
         raise AssertionError("a finished run was trained again")
 
-    monkeypatch.setattr(cs, "train", no_training)
+    monkeypatch.setattr(matrix, "train", no_training)
     printed = run_main(["--smoke", "--out", str(out)])
     assert printed.count("skipped") == len(cs.SETUPS)
     assert {p: p.stat().st_mtime_ns for p in files} == before
@@ -113,8 +114,8 @@ def spy(monkeypatch):
         calls.append(kwargs)
         return real(setup, *args, **kwargs)
 
-    real = cs.train
-    monkeypatch.setattr(cs, "train", recording_train)
+    real = matrix.train  # launch() trains through benchmarks.matrix
+    monkeypatch.setattr(matrix, "train", recording_train)
     return calls
 
 
@@ -129,9 +130,7 @@ def test_an_unfinished_run_continues_from_its_checkpoint(tmp_path, spy):
     lines = (folder / "scores.csv").read_text().splitlines()
 
     assert cs.launch(setup, 0, tmp_path, caps=cs.Caps(400), **quiet) == "resumed"  # a higher cap: it goes on
-    caps = spy[-1].pop("callbacks")
-    assert spy[-1] == {"resume": folder, "progress_bar": False, "verbose": 0}
-    assert [type(c) for c in caps] == [cs.RunCap] and caps[0].episodes is None and caps[0].seconds is None
+    assert spy[-1] == {"resume": folder, "progress_bar": False, "verbose": 0}  # caps: the setup's own
     second = cs.read_run(folder)
     assert second["status"] == "capped" and second["timesteps"] == 400 and second["cap"] == 400
     assert second["resumes"] == 1
@@ -218,8 +217,10 @@ def test_after_solve_trains_on_that_many_episodes_and_keeps_the_solve(tmp_path, 
     assert row["timesteps_to_solve"] == solved["timesteps"] < row["timesteps"]
     assert row["collapsed"] is False and row["min_mean_after_solve"] > 0.5
     doc = yaml.safe_load((folder / "run.yml").read_text())
-    assert doc["setup"]["stop_on_solved"] is False
-    assert {cs.STOP_CALLBACK: {"episode": 105}} in doc["hyperparams"]["callback"]
+    assert doc["setup"]["stop_on_solved"] is False and doc["setup"]["max_episodes"] == 105
+    assert cs.STOP_CALLBACK not in str(
+        doc["hyperparams"].get("callback")
+    )  # run.yml's entry is left as it was
 
     calls = len(spy)
     assert cs.launch(setup, 0, tmp_path, after_solve=5, **quiet) == "skipped"
