@@ -183,6 +183,20 @@ def run_variant(name: str, seed: int, out: Path, cap_episodes: int, cap_seconds:
     return row
 
 
+def describe(value: Any) -> Any:
+    """A ``callback:`` list as ``Name(key=value, ...)``, the noise callback left out when it is the
+    course baseline's; anything else as it is."""
+    if not isinstance(value, list):
+        return value
+    parts = []
+    for spec in value:
+        ((name, kwargs),) = spec.items()
+        if not (name.endswith("ActionNoiseCallback") and kwargs == COURSE_NOISE):
+            args = ", ".join(f"{k}={v}" for k, v in kwargs.items())
+            parts.append(f"{name.rsplit('.', 1)[-1]}({args})")
+    return " + ".join(parts)
+
+
 def table(rows: list[dict[str, str]]) -> str:
     """The ablation table: per variant, the seeds solved and the medians to solve over every seed
     run (an unsolved seed counts as never solving, so a median is "unsolved" unless half solved)."""
@@ -198,7 +212,7 @@ def table(rows: list[dict[str, str]]) -> str:
         def median(key: str, runs=runs, solved=solved) -> float | None:
             return _median_with_unsolved([float(r[key]) if ok else None for r, ok in zip(runs, solved)])
 
-        changes = {k: v for k, v in VARIANTS.get(name, {}).items() if k != "entry"}
+        changes = {k: describe(v) for k, v in VARIANTS.get(name, {}).items() if k != "entry"}
         wall = median("wall_clock")
         cells = [
             name,
