@@ -80,6 +80,5 @@ def test_the_table_names_a_callback_lever_by_its_class_and_arguments():
     row = {"variant": "course-episode200", "seed": "0", "solved_at": "274", "env_steps": "26526"}
     row.update(gradient_steps="66992", wall_clock="661")
     line = levers.table([row]).splitlines()[2]
-    assert line.startswith(
-        "| course-episode200 | callback: UpdatesPerEpisodeCallback(updates=200, max_per_step=32) | 1/1 | 274 |"
-    )
+    lever = "callback: UpdatesPerEpisodeCallback(updates=200, max_per_step=32)"
+    assert line.startswith(f"| course-episode200 | {lever} | 1/1 | 274 |")
