@@ -41,7 +41,7 @@ SMOKE_OVERRIDES: dict[str, Any] = {
     "batch_size": 32,
     "buffer_size": 2000,
     "gradient_steps": 1,
-    "policy_kwargs": "dict(net_arch=[16])",
+    "policy_kwargs": "dict(net_arch=[16, 16])",  # two layers: the course-style critic needs them
 }
 STOP_CALLBACK = "benchmarks.compare_setups.StopAtEpisode"
 PUBLISH_BEGIN = "<!-- the table of benchmarks/compare_setups.py --publish: begin -->"

@@ -61,7 +61,7 @@ def test_smoke_trains_every_setup_and_writes_the_csv(smoke):
         ]
         assert all(u > 0 for u in updates) and int(row["gradient_steps"]) == sum(updates), setup.name
         run = yaml.safe_load((folder / "run.yml").read_text())
-        assert run["hyperparams"]["policy_kwargs"] == "dict(net_arch=[16])"  # the smoke's tiny networks
+        assert run["hyperparams"]["policy_kwargs"] == "dict(net_arch=[16, 16])"  # the smoke's tiny networks
         assert run["setup"]["view"] == setup.view and run["setup"]["algo"] == setup.algo
     matd3 = yaml.safe_load((out / "matd3" / "seed0" / "run.yml").read_text())["hyperparams"]
     assert matd3["twin_critics"] is True and matd3["policy_delay"] == 2  # the matd3 entry, not the default
