@@ -128,8 +128,8 @@ def test_resume_refuses_the_flags_of_a_new_run(trained, capsys, flags):
     err = capsys.readouterr().err
     assert f"{flags[0]} cannot be given" in err and "--total-timesteps (a new budget), --no-stop" in err
     assert files_of(trained) == before
-    with pytest.raises(ValueError, match=r"view='shared' cannot be given: only total_timesteps and stop"):
-        train(Setup(view="shared"), resume=trained)
+    with pytest.raises(ValueError, match=r"view='joint' cannot be given: only total_timesteps and stop"):
+        train(Setup(view="joint"), resume=trained)
 
 
 def fake_solved(folder: Path, episodes: int = 100) -> None:

@@ -81,9 +81,13 @@ def check_model(path, algo, env_id, entry, timesteps=300):
     model = algorithms()[algo].load(path, device="cpu")
     assert model.num_timesteps >= timesteps and model._n_updates > 0  # it trained
     expected = {**entry, **OVERRIDES}
+    schedules = ("UpdatesPerEpisodeCallback", "GradientStepsCallback")  # they set gradient_steps
+    scheduled = any(name.endswith(schedules) for c in entry.get("callback") or [] for name in c)
     for key, value in expected.items():
         if isinstance(value, (int, float)) and not isinstance(value, bool) and hasattr(model, key):
-            if key not in ("learning_rate", "n_timesteps", "train_freq"):
+            if key not in ("learning_rate", "n_timesteps", "train_freq") and not (
+                scheduled and key == "gradient_steps"
+            ):
                 assert getattr(model, key) == pytest.approx(value), key
     assert model.lr_schedule(1.0) == pytest.approx(float(entry["learning_rate"]))
     arch = parse_expression(entry["policy_kwargs"])["net_arch"]
