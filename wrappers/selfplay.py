@@ -16,6 +16,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sb3_tennis import pretrained
+from sb3_tennis.core import MAX_CYCLES, OBSERVE_BALL_VELOCITY
 from sb3_tennis.tennis import AGENTS
 from sb3_tennis.wrappers.common import agent_observations, obs_size
 from sb3_tennis.wrappers.court_env import CourtEnv
@@ -175,8 +176,8 @@ class TennisSelfPlayEnv(CourtEnv):
         pool_size: int = 20,
         sampling: str = "mix",
         latest_prob: float = 0.5,
-        max_cycles: int = 1001,
-        observe_ball_velocity: bool = False,
+        max_cycles: int = MAX_CYCLES,
+        observe_ball_velocity: bool = OBSERVE_BALL_VELOCITY,
         render_mode: str | None = None,
     ) -> None:
         super().__init__(obs, max_cycles, observe_ball_velocity, render_mode)
