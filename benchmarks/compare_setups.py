@@ -138,6 +138,7 @@ from benchmarks.report import (  # noqa: E402  (the tables, plots and page)
     publish,
     read_csv,
     report,
+    report_rows,
     write_csv,
 )
 
@@ -190,6 +191,53 @@ def run_benchmark(
     return done
 
 
+def _seeds(args: argparse.Namespace) -> list[int]:
+    return args.seeds or ([0] if args.smoke else list(DEFAULT_SEEDS))
+
+
+def _caps(args: argparse.Namespace) -> tuple[Caps, int]:
+    if args.smoke:
+        return Caps(SMOKE_CAP), 0
+    minutes = args.cap_minutes
+    caps = Caps(int(args.cap_timesteps), args.cap_episodes or None, None if minutes is None else 60 * minutes)
+    return caps, args.after_solve
+
+
+def run_study(args: argparse.Namespace, out: Path) -> None:
+    """--storage: work on the matrix study, or report it."""
+    from benchmarks import matrix_study
+
+    if args.run is not None:
+        raise ValueError("--run is one run on this machine: without --storage")
+    if args.heartbeat_interval < 1 or (args.grace_period is not None and args.grace_period < 1):
+        raise ValueError("--heartbeat-interval and --grace-period: expected seconds >= 1")
+    name = args.study_name or matrix_study.DEFAULT_STUDY
+    if args.report or args.publish:
+        import optuna
+
+        from sb3_tennis.tuning import open_storage
+
+        try:
+            study = optuna.load_study(study_name=name, storage=open_storage(args.storage))
+        except KeyError:
+            raise ValueError(f"no study {name!r} in {args.storage}") from None
+        rows = matrix_study.rows(study)
+        if args.publish and study.user_attrs["matrix"]["smoke"]:
+            raise ValueError(f"study {name!r} is a smoke benchmark: nothing to publish")
+        report_rows(rows, out)
+        if args.publish:
+            publish(rows, ROOT / "docs", ROOT / "docs" / "benchmark.md")
+        return
+    caps, after_solve = _caps(args)
+    study = matrix_study.open_matrix(
+        args.storage, name, select(args.only), _seeds(args), caps, after_solve, args.smoke,
+        args.heartbeat_interval, args.grace_period,
+    )  # fmt: skip
+    Path(out).mkdir(parents=True, exist_ok=True)
+    matrix_study.work(study, Path(out), caps, after_solve, args.smoke)
+    report_rows(matrix_study.rows(study), out)
+
+
 def main(argv: list[str] | None = None) -> None:
     if str(ROOT) not in sys.path:  # the after-solve callback is imported by name: benchmarks.compare_setups
         sys.path.insert(0, str(ROOT))
@@ -197,7 +245,9 @@ def main(argv: list[str] | None = None) -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--out", type=Path, default=None, help=f"results folder (default {DEFAULT_OUT})")
-    parser.add_argument("--seeds", type=int, nargs="+", default=list(DEFAULT_SEEDS))
+    parser.add_argument(
+        "--seeds", type=int, nargs="+", default=None, help="default 0-4 (--smoke: 0)"
+    )
     parser.add_argument("--only", nargs="+", metavar="NAME", help="these setups of the matrix only")
     parser.add_argument("--run", metavar="NAME", help="exactly one run: this setup, with --seed")
     parser.add_argument("--seed", type=int, help="the seed of --run")
@@ -227,6 +277,25 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--list", action="store_true", help="print the matrix and each row's command")
     parser.add_argument("--smoke", action="store_true", help=f"CI: seed 0, {SMOKE_CAP} timesteps, tiny nets")
     parser.add_argument("--progress-bar", action="store_true")
+    distributed = parser.add_argument_group(
+        "the matrix as an Optuna study (benchmarks/matrix_study.py): the same command on every worker"
+    )
+    distributed.add_argument(
+        "--storage",
+        metavar="SPEC",
+        help="a journal file or a database URL (postgresql://..., mysql://..., sqlite:///FILE), as tune.py "
+        "takes: run the matrix's points from it, or with --report/--publish report its finished runs",
+    )
+    distributed.add_argument("--study-name", default=None, help="the matrix's study (default tennis-matrix)")
+    distributed.add_argument(
+        "--heartbeat-interval", type=int, default=30, help="database storages: seconds between heartbeats"
+    )
+    distributed.add_argument(
+        "--grace-period",
+        type=int,
+        default=None,
+        help="database storages: seconds without a heartbeat before a run is retried (default 2 intervals)",
+    )
     args = parser.parse_args(argv)
     try:
         if args.list:
@@ -236,6 +305,10 @@ def main(argv: list[str] | None = None) -> None:
         if (args.run is None) != (args.seed is None):
             raise ValueError("--run NAME and --seed S go together")
         out = args.out or (SMOKE_OUT if args.smoke else DEFAULT_OUT)
+        if args.storage is not None:
+            return run_study(args, out)
+        if args.study_name is not None:
+            raise ValueError("--study-name needs --storage")
         if args.report or args.publish:
             marker = Path(out) / "benchmark.json"
             kind = json.loads(marker.read_text())["kind"] if marker.is_file() else None
@@ -246,17 +319,12 @@ def main(argv: list[str] | None = None) -> None:
                 publish(rows, ROOT / "docs", ROOT / "docs" / "benchmark.md")
             return
         setups = select([args.run] if args.run else args.only)
-        seeds = [args.seed] if args.run else args.seeds
+        seeds = [args.seed] if args.run else _seeds(args)
+        caps, after_solve = _caps(args)
         if args.smoke:
-            seeds = seeds if args.run else seeds[:1]
-            run_benchmark(setups, seeds, out, Caps(SMOKE_CAP), 0, True, verbose=0)
+            run_benchmark(setups, seeds, out, caps, after_solve, True, verbose=0)
         else:
-            caps = Caps(
-                int(args.cap_timesteps),
-                args.cap_episodes or None,
-                None if args.cap_minutes is None else 60 * args.cap_minutes,
-            )
-            run_benchmark(setups, seeds, out, caps, args.after_solve, False, args.progress_bar)
+            run_benchmark(setups, seeds, out, caps, after_solve, False, args.progress_bar)
     except ValueError as e:
         sys.exit(f"error: {e}")
 

@@ -74,10 +74,10 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "full-4courts": {"entry": "ddpg:shared-8courts", "obs": "full", "env_kwargs": {"n_courts": 4}},
     "full-utd4-1court": {"entry": "ddpg:shared-8courts", "obs": "full", "env_kwargs": {"n_courts": 1}},
     "full-utd1-8courts": {"entry": "ddpg:shared-8courts", "obs": "full", "gradient_steps": 8},
-    "maddpg": {"view": "joint", "algo": "maddpg"},  # zoo_configs/maddpg.yml: 8 envs, 4 gradient steps
-    "maddpg-4envs": {"view": "joint", "algo": "maddpg", "n_envs": 4},
-    "maddpg-2envs": {"view": "joint", "algo": "maddpg", "n_envs": 2},
-    "maddpg-b512": {"view": "joint", "algo": "maddpg", "batch_size": 512},
+    "maddpg": {"view": "joint", "algo": "maddpg", "entry": "maddpg:8envs"},  # 8 envs, 4 gradient steps
+    "maddpg-4envs": {"view": "joint", "algo": "maddpg", "entry": "maddpg:8envs", "n_envs": 4},
+    "maddpg-2envs": {"view": "joint", "algo": "maddpg", "entry": "maddpg:8envs", "n_envs": 2},
+    "maddpg-b512": {"view": "joint", "algo": "maddpg", "entry": "maddpg:8envs", "batch_size": 512},
     # The course-style baseline and its levers, one at a time.
     "course": course(),
     "course-layernorm": course(policy_kwargs="dict(net_arch=[128, 128], norm='layer')"),

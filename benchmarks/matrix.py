@@ -18,6 +18,7 @@ import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_tennis import views
+from sb3_tennis.callbacks import UPDATE_CALLBACKS
 from sb3_tennis.core import N_COURTS, CourtSettings
 from sb3_tennis.plot import read_scores
 from sb3_tennis.run import Run, atomic_write
@@ -97,19 +98,19 @@ class BenchSetup:
         return " ".join(parts)
 
 
-SETUPS: tuple[BenchSetup, ...] = (
-    BenchSetup("joint-ddpg", "joint", "ddpg", what="setup 1: joint action, centralised"),
-    BenchSetup("joint-td3", "joint", "td3", what="setup 1: joint action, centralised"),
-    BenchSetup("full-obs-ddpg", "shared", "ddpg", "full", what="setup 2: full observation, own action"),
-    BenchSetup("full-obs-td3", "shared", "td3", "full", what="setup 2: full observation, own action"),
-    BenchSetup("independent-ddpg", "independent", "ddpg", what="setup 3: independent learners"),
-    BenchSetup("independent-td3", "independent", "td3", what="setup 3: independent learners"),
-    BenchSetup("maddpg", "joint", "maddpg", what="setup 4: MADDPG"),
-    BenchSetup("matd3", "joint", "maddpg", config="zoo_configs/maddpg.yml:matd3", what="setup 4: MATD3"),
+SETUPS: tuple[BenchSetup, ...] = (  # in the order the matrix runs them, seed by seed
     BenchSetup("shared-ddpg", "shared", "ddpg", what="shared parameters, mirrored observations"),
-    BenchSetup("shared-td3", "shared", "td3", what="shared parameters, mirrored observations"),
+    BenchSetup("full-obs-ddpg", "shared", "ddpg", "full", what="setup 2: full observation, own action"),
+    BenchSetup("maddpg", "joint", "maddpg", what="setup 4: MADDPG"),
+    BenchSetup("joint-ddpg", "joint", "ddpg", what="setup 1: joint action, centralised"),
     BenchSetup("selfplay-ddpg", "selfplay", "ddpg", what="one learner against its frozen snapshots"),
+    BenchSetup("independent-ddpg", "independent", "ddpg", what="setup 3: independent learners"),
+    BenchSetup("shared-td3", "shared", "td3", what="shared parameters, mirrored observations"),
+    BenchSetup("matd3", "joint", "maddpg", config="zoo_configs/maddpg.yml:matd3", what="setup 4: MATD3"),
+    BenchSetup("joint-td3", "joint", "td3", what="setup 1: joint action, centralised"),
+    BenchSetup("full-obs-td3", "shared", "td3", "full", what="setup 2: full observation, own action"),
     BenchSetup("selfplay-td3", "selfplay", "td3", what="one learner against its frozen snapshots"),
+    BenchSetup("independent-td3", "independent", "td3", what="setup 3: independent learners"),
     BenchSetup(
         "seed-report",
         "independent",
@@ -185,6 +186,10 @@ def find_score_callback(callback: Any) -> Any:
         if child is not None and (found := find_score_callback(child)) is not None:
             return found
     return None
+
+
+def _callback_name(spec: Any) -> str:
+    return next(iter(spec)) if isinstance(spec, dict) else str(spec)
 
 
 def callback_list(spec: Any) -> list[Any]:
@@ -321,6 +326,9 @@ def smoke_entry(bench_setup: BenchSetup) -> dict[str, Any]:
     """The row's entry with ``SMOKE_OVERRIDES`` (its view, algorithm, noise and callbacks kept)."""
     entry = {**bench_setup.entry(), **SMOKE_OVERRIDES}
     entry.pop("n_timesteps", None)
+    # callbacks that set gradient_steps themselves would undo the override's 1 per step
+    kept = [c for c in callback_list(entry.get("callback")) if _callback_name(c) not in UPDATE_CALLBACKS]
+    entry["callback"] = kept
     return entry
 
 
@@ -357,16 +365,17 @@ def launch(
     progress_bar: bool = False,
     verbose: int = 1,
     log=print,
+    wait: bool = False,
 ) -> str:
     """Train, continue or skip the run (``bench_setup``, ``seed``) in ``out``. Returns what it did:
     ``started``, ``resumed``, ``after-solve``, ``skipped`` (finished) or ``locked`` (another process
-    is training it)."""
+    is training it; with ``wait``, it waits for that process instead, then goes on)."""
     folder = run_dir(out, bench_setup.name, seed)
     folder.mkdir(parents=True, exist_ok=True)
     tag = f"[{bench_setup.name} seed {seed}]"
     with open(folder / ".lock", "w") as lock:
         try:
-            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(lock, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
         except BlockingIOError:
             log(f"{tag} locked: another process is training it")
             return "locked"

@@ -115,8 +115,10 @@ def _curves(rows: list[dict[str, Any]]) -> dict[str, list[list[float]]]:
     """Per setup, each seed's trailing 100-episode mean per episode."""
     out: dict[str, list[list[float]]] = {}
     for row in rows:
-        cols = read_scores(Path(row["run_dir"]) / "scores.csv")
-        scores = cols.get("score", [])[: row["episodes"]]
+        if "scores" in row:  # a matrix study's row carries its scores
+            scores = row["scores"]
+        else:
+            scores = read_scores(Path(row["run_dir"]) / "scores.csv").get("score", [])[: row["episodes"]]
         tracker, means = ScoreTracker(), []
         for s in scores:
             tracker.add(s)
@@ -254,9 +256,13 @@ def publish(rows: list[dict[str, Any]], docs: Path, page: Path) -> None:
 
 def report(out: Path, log=print) -> list[dict[str, Any]]:
     """runs.csv, both plots and summary.md from the run folders under ``out``; prints the table."""
+    return report_rows(collect(Path(out)), out, log)
+
+
+def report_rows(rows: list[dict[str, Any]], out: Path, log=print) -> list[dict[str, Any]]:
+    """runs.csv, the plots and summary.md of ``rows`` (``collect``'s, or a matrix study's) in ``out``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    rows = collect(out)
     write_csv(rows, out / "runs.csv")
     plot_learning_curves(rows, out / "learning_curves.png")
     plot_episodes_to_solve(rows, out / "episodes_to_solve.png")

@@ -15,6 +15,11 @@ from stable_baselines3.common.noise import ActionNoise, VectorizedActionNoise
 from sb3_tennis.score import SOLVED_MEAN, SOLVED_WINDOW, ScoreTracker
 
 CSV_FIELDS = ("episode", "steps", "score", "mean_100", "wall_clock")  # steps: env (court) steps
+# The callbacks that set the model's gradient_steps themselves (a tuning trial samples gradient_steps)
+UPDATE_CALLBACKS = (
+    "sb3_tennis.callbacks.UpdatesPerEpisodeCallback",
+    "sb3_tennis.callbacks.GradientStepsCallback",
+)
 
 
 class TennisScoreCallback(BaseCallback):

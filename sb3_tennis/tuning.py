@@ -56,6 +56,7 @@ import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_tennis import views
+from sb3_tennis.callbacks import UPDATE_CALLBACKS
 from sb3_tennis.run import Run
 from sb3_tennis.score import ScoreTracker
 from sb3_tennis.train import ENV_IDS, OBS, VIEWS, Setup, algorithms, stop_signals, zoo_config_path
@@ -70,11 +71,6 @@ DRIVERS = {  # a database URL without a driver: the first of these that is insta
 }
 DRIVER_PACKAGES = {"postgresql": "psycopg2-binary (or psycopg[binary])", "mysql": "pymysql"}
 NOISE_CALLBACK = "sb3_tennis.callbacks.ActionNoiseCallback"
-# Callbacks that set gradient_steps themselves, which a trial samples: dropped from the entry.
-UPDATE_CALLBACKS = (
-    "sb3_tennis.callbacks.UpdatesPerEpisodeCallback",
-    "sb3_tennis.callbacks.GradientStepsCallback",
-)
 
 # --- search spaces -----------------------------------------------------------------------------
 # One function per algorithm: trial -> the entry keys to put into the view's zoo entry. The keys

@@ -1,8 +1,9 @@
 # DDPG on the Tennis views, in rl-baselines3-zoo's schema (entries keyed by env id).
 # Read by `python -m sb3_tennis.train` and by rl_zoo3 itself (--conf-file zoo_configs/ddpg.yml).
-# Exploration: SB3's Gaussian Ornstein-Uhlenbeck process at dt = 1, installed by a callback
-# (rl_zoo3's noise_type: ornstein-uhlenbeck has SB3's dt = 0.01, which barely explores here).
-# The course code's own process (uniform increments, drifting positive) is noise_type: course-ou.
+# Exploration: installed by a callback (sb3_tennis.callbacks.ActionNoiseCallback). noise_type:
+# course-ou is the course code's own process (uniform increments, drifting positive);
+# ornstein-uhlenbeck is SB3's Gaussian one at dt = 1 (rl_zoo3's own noise_type: ornstein-uhlenbeck
+# has SB3's dt = 0.01, which barely explores here).
 
 # The default of `make train` and of `python -m sb3_tennis.train`: the course's agent (the entry
 # `course` below) with a budget of 200 gradient steps per episode in place of 4 per court step.
@@ -24,56 +25,60 @@ sb3_tennis/TennisShared-v0:
     - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: course-ou, sigma: 0.1, theta: 0.15}
     - sb3_tennis.callbacks.UpdatesPerEpisodeCallback: {updates: 200, max_per_step: 32}
 
-# Hand-set, not re-measured: the self-play, independent and joint entries below (8 courts or envs,
-# 4 gradient steps per step, SB3's networks) are those docs/benchmark.md's comparison measured.
+# The other views with the default's recipe (the course's networks, noise and hyperparameters,
+# one court, 200 gradient steps per episode). Measured by benchmarks/compare_setups.py
+# (docs/benchmark.md).
 sb3_tennis/TennisSelfPlay-v0:
   n_timesteps: !!float 2e6
-  n_envs: 8
-  gradient_steps: 4
-  policy: MlpPolicy
-  learning_rate: !!float 1e-3
-  buffer_size: 200000
-  batch_size: 256
-  tau: 0.01
+  n_envs: 1
+  policy: CoursePolicy
+  policy_kwargs: "dict(net_arch=[128, 128], norm='batch')"
+  learning_rate: !!float 2e-4
+  buffer_size: 100000
+  batch_size: 128
+  tau: 0.001
   gamma: 0.99
   train_freq: 1
-  learning_starts: 1000
-  policy_kwargs: "dict(net_arch=[128, 128])"
+  gradient_steps: 4
+  learning_starts: 64
   callback:
-    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: ornstein-uhlenbeck, sigma: 0.2, theta: 0.15, dt: 1.0}
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: course-ou, sigma: 0.1, theta: 0.15}
+    - sb3_tennis.callbacks.UpdatesPerEpisodeCallback: {updates: 200, max_per_step: 32}
     - sb3_tennis.wrappers.selfplay.SelfPlayCallback: {every: 10000}
 
 sb3_tennis/TennisIndependent-v0:
   n_timesteps: !!float 2e6
-  n_envs: 4
-  gradient_steps: 2
-  policy: MlpPolicy
-  learning_rate: !!float 1e-3
-  buffer_size: 200000
-  batch_size: 256
-  tau: 0.01
+  n_envs: 1
+  policy: CoursePolicy
+  policy_kwargs: "dict(net_arch=[128, 128], norm='batch')"
+  learning_rate: !!float 2e-4
+  buffer_size: 100000
+  batch_size: 128
+  tau: 0.001
   gamma: 0.99
   train_freq: 1
-  learning_starts: 1000
-  policy_kwargs: "dict(net_arch=[128, 128])"
+  gradient_steps: 4
+  learning_starts: 64
   callback:
-    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: ornstein-uhlenbeck, sigma: 0.2, theta: 0.15, dt: 1.0}
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: course-ou, sigma: 0.1, theta: 0.15}
+    - sb3_tennis.callbacks.UpdatesPerEpisodeCallback: {updates: 200, max_per_step: 32}
 
 sb3_tennis/TennisJoint-v0:
   n_timesteps: !!float 2e6
-  n_envs: 8
-  gradient_steps: 4
-  policy: MlpPolicy
-  learning_rate: !!float 1e-3
-  buffer_size: 200000
-  batch_size: 256
-  tau: 0.01
+  n_envs: 1
+  policy: CoursePolicy
+  policy_kwargs: "dict(net_arch=[128, 128], norm='batch')"
+  learning_rate: !!float 2e-4
+  buffer_size: 100000
+  batch_size: 128
+  tau: 0.001
   gamma: 0.99
   train_freq: 1
-  learning_starts: 1000
-  policy_kwargs: "dict(net_arch=[128, 128])"
+  gradient_steps: 4
+  learning_starts: 64
   callback:
-    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: ornstein-uhlenbeck, sigma: 0.2, theta: 0.15, dt: 1.0}
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: course-ou, sigma: 0.1, theta: 0.15}
+    - sb3_tennis.callbacks.UpdatesPerEpisodeCallback: {updates: 200, max_per_step: 32}
 
 # The seed report's own configuration (two DDPG agents, Udacity's ddpg-bipedal code):
 # actor 24-256-128-2 (tanh), critic (24+2)-256-128-1, learning rates 1e-4 / 1e-4, batch 128,

@@ -1,54 +1,58 @@
 # MADDPG (sb3_tennis.MADDPG) on the joint view, in rl-baselines3-zoo's schema.
 # Read by `python -m sb3_tennis.train --algo maddpg --view joint`. rl_zoo3 does not know the
 # algorithm: run it through the project's entry point (see the README).
-# Exploration: SB3's Gaussian Ornstein-Uhlenbeck process at dt = 1, installed by a callback
-# (the course code's own process, uniform increments drifting positive, is noise_type: course-ou).
+# Exploration: installed by a callback (sb3_tennis.callbacks.ActionNoiseCallback); course-ou is
+# the course code's own process (uniform increments, drifting positive).
 
+# The default's recipe made multi-agent: the networks of the course's DDPG agents (128-128,
+# BatchNorm after the first hidden layer, the course's init) as decentralised actors, one shared by
+# both rackets, and one centralised critic per agent that takes the joint observation first and the
+# joint action at its second layer; one court, Adam 2e-4, batch 128, buffer 1e5, tau 1e-3, the
+# course's noise (uniform increments) with sigma 0.1, theta 0.15, 200 gradient steps per episode.
+# Measured by benchmarks/compare_setups.py (docs/benchmark.md).
 sb3_tennis/TennisJoint-v0:
   n_timesteps: !!float 2e6
   policy: MlpPolicy
-  n_envs: 8
-  learning_rate: !!float 1e-3
-  buffer_size: 200000
-  batch_size: 256
-  tau: 0.01
+  n_envs: 1
+  learning_rate: !!float 2e-4
+  buffer_size: 100000
+  batch_size: 128
+  tau: 0.001
   gamma: 0.99
   train_freq: 1
   gradient_steps: 4
-  learning_starts: 1000
+  learning_starts: 64
   share_actor: true
-  policy_kwargs: "dict(net_arch=[128, 128])"
+  policy_kwargs: "dict(net_arch=[128, 128], course=True, norm='batch')"
   callback:
-    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: ornstein-uhlenbeck, sigma: 0.2, theta: 0.15, dt: 1.0}
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: course-ou, sigma: 0.1, theta: 0.15}
+    - sb3_tennis.callbacks.UpdatesPerEpisodeCallback: {updates: 200, max_per_step: 32}
 
 # MATD3: the TD3 refinements on top (twin critics per agent, target smoothing, delayed actors).
 matd3:
   n_timesteps: !!float 2e6
   policy: MlpPolicy
-  n_envs: 8
-  learning_rate: !!float 1e-3
-  buffer_size: 200000
-  batch_size: 256
-  tau: 0.01
+  n_envs: 1
+  learning_rate: !!float 2e-4
+  buffer_size: 100000
+  batch_size: 128
+  tau: 0.001
   gamma: 0.99
   train_freq: 1
   gradient_steps: 4
-  learning_starts: 1000
+  learning_starts: 64
   share_actor: true
   twin_critics: true
   target_policy_noise: 0.2
   target_noise_clip: 0.5
   policy_delay: 2
-  policy_kwargs: "dict(net_arch=[128, 128])"
+  policy_kwargs: "dict(net_arch=[128, 128], course=True, norm='batch')"
   callback:
-    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: ornstein-uhlenbeck, sigma: 0.2, theta: 0.15, dt: 1.0}
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: course-ou, sigma: 0.1, theta: 0.15}
+    - sb3_tennis.callbacks.UpdatesPerEpisodeCallback: {updates: 200, max_per_step: 32}
 
-# The course-style MADDPG: the networks of the course's DDPG agents (128-128, BatchNorm after the
-# first hidden layer, the course's init) as decentralised actors, one shared by both rackets, and one
-# centralised critic per agent that takes the joint observation first and the joint action at its
-# second layer; one court, Adam 2e-4, batch 128, buffer 1e5, tau 1e-3, 4 updates per court step,
-# the course's noise (uniform increments) with sigma 0.1, theta 0.15: the course entry of ddpg.yml,
-# made multi-agent.
+# The course-style MADDPG at the course's budget (4 updates per court step), without the
+# default's per-episode budget: the lever maddpg-course (docs/learning.md).
 # Train it with: python -m sb3_tennis.train --view joint --algo maddpg --config zoo_configs/maddpg.yml:course
 course:
   n_timesteps: !!float 2e6
@@ -66,3 +70,22 @@ course:
   policy_kwargs: "dict(net_arch=[128, 128], course=True, norm='batch')"
   callback:
     - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: course-ou, sigma: 0.1, theta: 0.15}
+
+# The joint view's earlier MADDPG entry (8 envs, 4 gradient steps per step of 8 courts, SB3-style
+# networks, Gaussian OU noise), which the earlier levers (maddpg, maddpg-4envs, ...) vary.
+8envs:
+  n_timesteps: !!float 2e6
+  policy: MlpPolicy
+  n_envs: 8
+  learning_rate: !!float 1e-3
+  buffer_size: 200000
+  batch_size: 256
+  tau: 0.01
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 4
+  learning_starts: 1000
+  share_actor: true
+  policy_kwargs: "dict(net_arch=[128, 128])"
+  callback:
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: ornstein-uhlenbeck, sigma: 0.2, theta: 0.15, dt: 1.0}

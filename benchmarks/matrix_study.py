@@ -1,0 +1,216 @@
+"""The matrix as an Optuna study, for many workers on many machines: one grid point per
+(seed, setup), handed out by Optuna's ``GridSampler`` from one storage, each run recorded there.
+
+    python benchmarks/compare_setups.py --storage postgresql://user@db-host/optuna   # on every machine
+    python benchmarks/compare_setups.py --storage postgresql://user@db-host/optuna --report
+
+Every worker runs the same command. A trial is one run (``benchmarks.matrix.launch``) in the
+worker's own ``--out`` folder; its row of runs.csv and its per-episode scores are stored with the
+trial (user attributes ``row`` and ``scores``), so ``--report`` builds the tables and plots from the
+storage alone, wherever the run folders are. The trial's value is the court steps to solve (the
+court steps played, for a run that did not solve within its caps; ``row["solved"]`` tells which).
+
+The grid is ordered seed by seed (trial *n* takes point *n* while the grid lasts), so a matrix cut
+short holds whole seeds. A worker stops when every point has a finished trial. While only runs of
+other workers are left it waits for them: on a database storage (RDB: PostgreSQL, MySQL, SQLite) a
+worker that stops sending heartbeats for ``grace_period`` seconds has its trial marked FAIL, and
+Optuna's ``RetryHeartbeatStaleTrialCallback`` queues a copy of it for the next free worker; that
+worker resumes the run from its checkpoint where the run folder is on its machine (a shared
+``--out``), and starts it again elsewhere. A journal file has no heartbeats: there, a RUNNING trial
+of a dead worker process on the same machine is failed and queued again the same way.
+
+The study records the grid, caps and after-solve episodes it was created with; a worker started
+with other ones is refused, naming them.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import socket
+import time
+import warnings
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import optuna
+from optuna.storages._heartbeat import is_heartbeat_enabled
+
+from benchmarks.matrix import BY_NAME, CSV_COLUMNS, BenchSetup, Caps, launch, read_run, run_dir
+from sb3_tennis.plot import read_scores
+from sb3_tennis.tuning import open_storage
+
+DEFAULT_STUDY = "tennis-matrix"
+POLL_SECONDS = 5.0  # how often a worker with nothing to do looks for a dead worker's run
+TrialState = optuna.trial.TrialState
+
+
+class OrderedGridSampler(optuna.samplers.GridSampler):
+    """Optuna's ``GridSampler`` with its points in the grid's own order (the parameters by sorted
+    name: seed, then setup) rather than shuffled: trial *n* runs point *n* while the grid lasts."""
+
+    def __init__(self, search_space: dict[str, list[Any]]) -> None:
+        super().__init__(search_space, seed=0)
+        self._all_grids = list(itertools.product(*self._search_space.values()))
+
+
+def grid(setups: Sequence[BenchSetup], seeds: Sequence[int]) -> dict[str, list[Any]]:
+    """The search space of the ``GridSampler``: it orders its points by sorted name, seed first."""
+    return {"seed": [int(s) for s in seeds], "setup": [s.name for s in setups]}
+
+
+def open_matrix(
+    storage: str,
+    study_name: str,
+    setups: Sequence[BenchSetup],
+    seeds: Sequence[int],
+    caps: Caps,
+    after_solve: int,
+    smoke: bool,
+    heartbeat_interval: int = 30,
+    grace_period: int | None = None,
+) -> optuna.Study:
+    """Create or load the matrix study; refuse one created with another grid, caps or mode."""
+    space = grid(setups, seeds)
+    settings = {"grid": space, **caps.record(), "after_solve": after_solve, "smoke": smoke}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        study = optuna.create_study(
+            storage=open_storage(storage, heartbeat_interval, grace_period),
+            study_name=study_name,
+            sampler=OrderedGridSampler(space),
+            direction="minimize",
+            load_if_exists=True,
+        )
+    recorded = study.user_attrs.get("matrix")
+    if recorded is None:
+        study.set_user_attr("matrix", settings)
+    elif recorded != settings:
+        diff = {k: (recorded.get(k), v) for k, v in settings.items() if recorded.get(k) != v}
+        shown = ", ".join(f"{k}: the study has {a!r}, this worker {b!r}" for k, (a, b) in diff.items())
+        raise ValueError(f"study {study_name!r} was created with other settings ({shown}): "
+                         "start this worker with the study's, or use another --study-name")  # fmt: skip
+    return study
+
+
+def points(study: optuna.Study) -> list[tuple[str, int]]:
+    """The grid's (setup, seed) points in the order the sampler hands them out."""
+    space = study.user_attrs["matrix"]["grid"]
+    return [(name, seed) for seed in space["seed"] for name in space["setup"]]
+
+
+def _point(trial: optuna.trial.FrozenTrial) -> tuple[str, int] | None:
+    params = {**trial.params, **trial.system_attrs.get("fixed_params", {})}
+    return (params["setup"], int(params["seed"])) if {"setup", "seed"} <= set(params) else None
+
+
+def progress(study: optuna.Study) -> dict[str, set[tuple[str, int]]]:
+    """The grid's points by state: ``done`` (a COMPLETE trial), ``failed`` (only FAIL trials, and
+    no copy queued), ``running``, ``waiting`` (a queued copy) and ``todo`` (no trial yet)."""
+    by_state: dict[TrialState, set[tuple[str, int]]] = {}
+    for trial in study.get_trials(deepcopy=False):
+        if (point := _point(trial)) is not None:
+            by_state.setdefault(trial.state, set()).add(point)
+    done = by_state.get(TrialState.COMPLETE, set())
+    running = by_state.get(TrialState.RUNNING, set()) - done
+    waiting = by_state.get(TrialState.WAITING, set()) - done
+    failed = by_state.get(TrialState.FAIL, set()) - done - running - waiting
+    todo = set(points(study)) - done - running - waiting - failed
+    return {"done": done, "failed": failed, "running": running, "waiting": waiting, "todo": todo}
+
+
+def worker_name() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def fail_dead_workers(study: optuna.Study, max_retry: int = 3) -> int:
+    """A storage without heartbeats (a journal file): fail the RUNNING trials of worker processes
+    of this machine that are gone, and queue a copy of each as the heartbeat retry does."""
+    host = socket.gethostname()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        retry = optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=max_retry)
+    failed = 0
+    for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        worker_host, _, pid = str(trial.user_attrs.get("worker", "")).rpartition(":")
+        if worker_host == host and pid.isdigit() and not _alive(int(pid)):
+            if study._storage.set_trial_state_values(trial._trial_id, TrialState.FAIL):
+                retry(study, study._storage.get_trial(trial._trial_id))
+                failed += 1
+    return failed
+
+
+def run_point(
+    trial: optuna.Trial, out: Path, caps: Caps, after_solve: int, smoke: bool, log: Callable[[str], Any]
+) -> float:
+    """The objective: train (or resume) the trial's run; record its row and scores with the trial."""
+    space = trial.study.user_attrs["matrix"]["grid"]
+    name = trial.suggest_categorical("setup", space["setup"])
+    seed = int(trial.suggest_categorical("seed", space["seed"]))
+    trial.set_user_attr("worker", worker_name())
+    launch(BY_NAME[name], seed, out, caps, after_solve, smoke, verbose=0, log=log, wait=True)
+    folder = run_dir(out, name, seed)
+    row = read_run(folder)
+    if row is None:
+        raise RuntimeError(f"{folder}: the run left no checkpoint")
+    scores = read_scores(folder / "scores.csv").get("score", [])[: row["episodes"]]
+    trial.set_user_attr("row", {k: row[k] for k in CSV_COLUMNS})
+    trial.set_user_attr("scores", [round(float(s), 3) for s in scores])
+    return float(row["env_steps_to_solve"] if row["solved"] else row["env_steps"])
+
+
+def work(
+    study: optuna.Study,
+    out: Path,
+    caps: Caps,
+    after_solve: int,
+    smoke: bool,
+    log: Callable[[str], Any] = print,
+    poll: float = POLL_SECONDS,
+) -> int:
+    """Run the grid's points until every one has a finished trial; the number this worker ran."""
+    heartbeat = is_heartbeat_enabled(study._storage)
+    if heartbeat:  # look for a stale heartbeat as often as one is due
+        poll = min(poll, float(study._storage.get_heartbeat_interval() or poll))
+    ran = 0
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    while True:
+        if heartbeat:
+            optuna.storages.fail_stale_trials(study)
+        else:
+            fail_dead_workers(study)
+        state = progress(study)
+        if state["todo"] or state["waiting"]:
+            study.optimize(lambda t: run_point(t, out, caps, after_solve, smoke, log), n_trials=1)
+            ran += 1
+        elif state["running"]:
+            time.sleep(poll)  # other workers' runs: wait, to take over one whose worker dies
+        else:
+            left = f"; {len(state['failed'])} failed: {sorted(state['failed'])}" if state["failed"] else ""
+            log(f"matrix {study.study_name!r}: {len(state['done'])} of {len(points(study))} runs done{left}")
+            return ran
+
+
+def rows(study: optuna.Study) -> list[dict[str, Any]]:
+    """The runs.csv rows of the study's finished runs (the last COMPLETE trial of each point), in
+    the grid's order, each with its ``scores``."""
+    latest: dict[tuple[str, int], optuna.trial.FrozenTrial] = {}
+    for trial in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
+        if (point := _point(trial)) is not None and "row" in trial.user_attrs:
+            latest[point] = trial
+    order = {p: i for i, p in enumerate(points(study))}
+    return [
+        {**latest[p].user_attrs["row"], "scores": latest[p].user_attrs.get("scores", [])}
+        for p in sorted(latest, key=lambda p: order.get(p, len(order)))
+    ]

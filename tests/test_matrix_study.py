@@ -1,0 +1,185 @@
+"""The matrix as an Optuna study (benchmarks/matrix_study.py): workers on one storage, a killed one."""
+
+import json
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import optuna
+import pytest
+
+from benchmarks import compare_setups as cs
+from benchmarks import matrix_study as ms
+from benchmarks.matrix import BY_NAME, Caps, collect
+from sb3_tennis import tuning
+from tests.conftest import service_missing
+
+ROOT = Path(__file__).resolve().parents[1]
+PG_URL = os.environ.get("TUNE_TEST_POSTGRES", "postgresql://postgres@127.0.0.1:5432/test")
+SETUPS = ["shared-ddpg", "selfplay-ddpg"]
+TrialState = optuna.trial.TrialState
+
+
+def journal_matrix(tmp_path, seeds=(0, 1), caps=None, **kw):
+    caps = caps or Caps(400)
+    setups = [BY_NAME[n] for n in SETUPS]
+    return ms.open_matrix(str(tmp_path / "journal.log"), "m", setups, seeds, caps, 0, True, **kw)
+
+
+def test_the_grid_runs_seed_by_seed_in_the_matrix_order(tmp_path):
+    study = journal_matrix(tmp_path)
+    assert ms.points(study) == [
+        ("shared-ddpg", 0),
+        ("selfplay-ddpg", 0),
+        ("shared-ddpg", 1),
+        ("selfplay-ddpg", 1),
+    ]
+    sampled = []
+
+    def objective(trial):  # what the sampler hands out, without training
+        sampled.append(
+            (trial.suggest_categorical("setup", SETUPS), trial.suggest_categorical("seed", [0, 1]))
+        )
+        return 1.0
+
+    study.optimize(objective, n_trials=4)
+    assert sampled == ms.points(study)
+    assert ms.progress(study)["done"] == set(sampled) and not ms.progress(study)["todo"]
+
+
+def test_a_worker_with_other_settings_is_refused_naming_them(tmp_path):
+    journal_matrix(tmp_path)
+    with pytest.raises(ValueError, match=r"cap_episodes: the study has None, this worker 100"):
+        journal_matrix(tmp_path, caps=Caps(400, episodes=100))
+    with pytest.raises(
+        ValueError, match=r"grid: the study has .*'seed': \[0, 1\].*this worker .*'seed': \[0\]"
+    ):
+        journal_matrix(tmp_path, seeds=(0,))
+    journal_matrix(tmp_path)  # the same settings: the same study
+
+
+def test_a_dead_local_workers_run_is_failed_and_queued_again_on_a_journal(tmp_path):
+    study = journal_matrix(tmp_path)
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    host = socket.gethostname()
+    trials = []
+    for pid in (dead.pid, os.getpid()):  # a gone process, and a live one (this test's)
+        trial = study.ask()
+        trial.suggest_categorical("setup", SETUPS), trial.suggest_categorical("seed", [0, 1])
+        trial.set_user_attr("worker", f"{host}:{pid}")
+        trials.append(trial)
+    assert ms.fail_dead_workers(study) == 1
+    states = {t.number: t.state for t in study.get_trials()}
+    assert states[trials[0].number] == TrialState.FAIL and states[trials[1].number] == TrialState.RUNNING
+    (retry,) = [t for t in study.get_trials() if t.state == TrialState.WAITING]
+    assert retry.params == study.trials[trials[0].number].params
+    assert ms.progress(study)["waiting"] == {ms._point(retry)}
+    assert ms.fail_dead_workers(study) == 0  # once
+
+
+@pytest.mark.slow
+def test_the_report_from_a_journal_study_is_the_report_from_its_run_folders(tmp_path):
+    out = tmp_path / "out"
+    args = ["--smoke", "--only", *SETUPS, "--storage", str(tmp_path / "j.log"), "--out", str(out)]
+    cs.main(args)
+    study = optuna.load_study(
+        study_name=ms.DEFAULT_STUDY, storage=tuning.open_storage(str(tmp_path / "j.log"))
+    )
+    stored, local = ms.rows(study), collect(out)
+    assert [(r["setup"], r["seed"]) for r in stored] == [(n, 0) for n in SETUPS]
+    for s, row in zip(stored, local):
+        assert len(s.pop("scores")) == row["episodes"] > 0
+        assert s == {k: row[k] for k in s}
+    trials = study.get_trials()
+    assert [t.value for t in trials] == [float(r["env_steps"]) for r in local]  # unsolved: steps played
+    cs.main([*args[:-2], "--out", str(tmp_path / "report"), "--report"])  # from the storage, no run folders
+    assert cs.read_csv(tmp_path / "report" / "runs.csv") == cs.read_csv(out / "runs.csv")
+    assert (tmp_path / "report" / "learning_curves.png").stat().st_size > 0
+
+
+def test_bad_matrix_study_flags_are_refused(tmp_path):
+    for argv, message in [
+        (["--study-name", "x"], "--study-name needs --storage"),
+        (["--storage", str(tmp_path / "j"), "--run", "maddpg", "--seed", "0"], "--run is one run"),
+        (["--storage", str(tmp_path / "j"), "--heartbeat-interval", "0"], "expected seconds >= 1"),
+        (["--storage", str(tmp_path / "j"), "--report", "--study-name", "nope"], "no study 'nope'"),
+    ]:
+        with pytest.raises(SystemExit, match=re.escape(message)):
+            cs.main(argv)
+    assert (
+        not (tmp_path / "j").exists()
+        or optuna.get_all_study_names(tuning.open_storage(str(tmp_path / "j"))) == []
+    )
+
+
+# --- two workers on the CI's PostgreSQL, one killed ----------------------------------------------
+@pytest.fixture
+def pg_matrix():
+    try:
+        storage = tuning.open_storage(PG_URL)
+    except tuning.TuneError as e:
+        service_missing(f"no PostgreSQL server reachable at {PG_URL}: {e}")
+    name = f"test-matrix-{uuid.uuid4().hex[:10]}"
+    yield name, storage
+    try:
+        optuna.delete_study(study_name=name, storage=storage)
+    except KeyError:
+        pass
+
+
+def worker(name, out):
+    cmd = [sys.executable, str(ROOT / "benchmarks" / "compare_setups.py"), "--smoke", "--only", *SETUPS]
+    cmd += ["--seeds", "0", "1", "2", "--storage", PG_URL, "--study-name", name, "--out", str(out)]
+    cmd += ["--heartbeat-interval", "1", "--grace-period", "3"]
+    return subprocess.Popen(cmd, cwd=out.parent, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+@pytest.mark.slow
+def test_a_killed_worker_loses_only_its_run_which_the_other_redoes(pg_matrix, tmp_path):
+    name, storage = pg_matrix
+    (tmp_path / "a").mkdir(), (tmp_path / "b").mkdir()  # two machines: a run folder each
+    victim, survivor = worker(name, tmp_path / "a"), worker(name, tmp_path / "b")
+
+    def trials():
+        try:
+            return optuna.load_study(study_name=name, storage=storage).get_trials()
+        except KeyError:
+            return []
+
+    deadline = time.monotonic() + 150
+    while True:  # the moment: the victim mid-run, after some run has finished
+        assert time.monotonic() < deadline and victim.poll() is None, "no moment to kill the worker"
+        now = trials()
+        mine = [t for t in now if t.user_attrs.get("worker", "").endswith(f":{victim.pid}")]
+        running = [t for t in mine if t.state == TrialState.RUNNING]
+        done_before = {t.number: (t.params, t.value) for t in now if t.state == TrialState.COMPLETE}
+        if running and done_before:
+            break
+        time.sleep(0.2)
+    victim.send_signal(signal.SIGKILL)
+    victim.wait()
+    (killed,) = running
+    out, err = survivor.communicate(timeout=240)
+    assert survivor.returncode == 0, err[-3000:]
+    assert "6 of 6 runs done" in out
+    after = trials()
+    assert after[killed.number].state == TrialState.FAIL
+    (retry,) = [t for t in after if t.system_attrs.get("failed_trial") == killed.number]
+    assert retry.state == TrialState.COMPLETE and retry.params == killed.params
+    assert retry.user_attrs["worker"].endswith(f":{survivor.pid}")
+    for number, (params, value) in done_before.items():  # nothing finished is lost or run again
+        assert after[number].state == TrialState.COMPLETE and after[number].value == value
+        assert sum(t.params == params and t.state == TrialState.COMPLETE for t in after) == 1
+    complete = [t for t in after if t.state == TrialState.COMPLETE]
+    assert sorted((t.params["setup"], t.params["seed"]) for t in complete) == sorted(
+        (s, seed) for s in SETUPS for seed in (0, 1, 2)
+    )
+    study = optuna.load_study(study_name=name, storage=storage)
+    assert len(ms.rows(study)) == 6 and json.dumps(ms.rows(study))  # the table, from the storage alone
