@@ -245,9 +245,7 @@ def main(argv: list[str] | None = None) -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--out", type=Path, default=None, help=f"results folder (default {DEFAULT_OUT})")
-    parser.add_argument(
-        "--seeds", type=int, nargs="+", default=None, help="default 0-4 (--smoke: 0)"
-    )
+    parser.add_argument("--seeds", type=int, nargs="+", default=None, help="default 0-4 (--smoke: 0)")
     parser.add_argument("--only", nargs="+", metavar="NAME", help="these setups of the matrix only")
     parser.add_argument("--run", metavar="NAME", help="exactly one run: this setup, with --seed")
     parser.add_argument("--seed", type=int, help="the seed of --run")
