@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q torch==2.13.0
-	$(BIN)/pip install -q -e ".[train,test]"
+	$(BIN)/pip install -q -e ".[train,bench,test]"
 	touch $(STAMP)
 
 train: $(STAMP)  ## the default setup until solved: model, scores.csv/png, TensorBoard, a GIF, in $(RUN)

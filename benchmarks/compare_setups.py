@@ -224,7 +224,7 @@ def run_study(args: argparse.Namespace, out: Path) -> None:
         rows = matrix_study.rows(study)
         if args.publish and study.user_attrs["matrix"]["smoke"]:
             raise ValueError(f"study {name!r} is a smoke benchmark: nothing to publish")
-        report_rows(rows, out)
+        report_rows(rows, out, ranking=True)
         if args.publish:
             publish(rows, ROOT / "docs", ROOT / "docs" / "benchmark.md")
         return
@@ -312,7 +312,7 @@ def main(argv: list[str] | None = None) -> None:
             kind = json.loads(marker.read_text())["kind"] if marker.is_file() else None
             if args.publish and kind != "full":
                 raise ValueError(f"{out} holds no full benchmark ({marker}: {kind}): nothing to publish")
-            rows = report(out)
+            rows = report(out, ranking=True)
             if args.publish:
                 publish(rows, ROOT / "docs", ROOT / "docs" / "benchmark.md")
             return

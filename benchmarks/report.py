@@ -250,19 +250,40 @@ def publish(rows: list[dict[str, Any]], docs: Path, page: Path) -> None:
     _write(docs / "benchmark" / "summary.md", table)
     plot_learning_curves(rows, docs / "learning_curves.png")
     plot_episodes_to_solve(rows, docs / "episodes_to_solve.png")
-    block = f"{PUBLISH_BEGIN}\n{totals(rows)}\n\n{table}\n{PUBLISH_END}"
+    ranking = rank(rows, docs / "benchmark")
+    block = f"{PUBLISH_BEGIN}\n{totals(rows)}\n\n{table}\n{ranking}\n{PUBLISH_END}"
     _write(Path(page), text[:begin] + block + text[end + len(PUBLISH_END) :])
 
 
-def report(out: Path, log=print) -> list[dict[str, Any]]:
+def report(out: Path, log=print, ranking: bool = False) -> list[dict[str, Any]]:
     """runs.csv, both plots and summary.md from the run folders under ``out``; prints the table."""
-    return report_rows(collect(Path(out)), out, log)
+    return report_rows(collect(Path(out)), out, log, ranking)
 
 
-def report_rows(rows: list[dict[str, Any]], out: Path, log=print) -> list[dict[str, Any]]:
-    """runs.csv, the plots and summary.md of ``rows`` (``collect``'s, or a matrix study's) in ``out``."""
+def rank(rows: list[dict[str, Any]], folder: Path) -> str:
+    """rliable's ranking of ``rows`` (``benchmarks.stats``): ranking.md and its plots in ``folder``;
+    returns the Markdown."""
+    from benchmarks import stats
+
+    order = [s.name for s in SETUPS]
+    result = stats.ranking(rows, order)
+    text = stats.markdown(result)
+    _write(Path(folder) / "ranking.md", text)
+    stats.plot(rows, order, result, Path(folder))
+    return text
+
+
+def report_rows(
+    rows: list[dict[str, Any]], out: Path, log=print, ranking: bool = False
+) -> list[dict[str, Any]]:
+    """runs.csv, the plots and summary.md of ``rows`` (``collect``'s, or a matrix study's) in ``out``;
+    with ``ranking``, also rliable's ranking (ranking.md, iqm.png, performance_profile.png,
+    improvement.png)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    if ranking and rows:
+        text = rank(rows, out)
+        log(text)
     write_csv(rows, out / "runs.csv")
     plot_learning_curves(rows, out / "learning_curves.png")
     plot_episodes_to_solve(rows, out / "episodes_to_solve.png")

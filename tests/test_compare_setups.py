@@ -11,7 +11,7 @@ from PIL import Image
 from stable_baselines3.common.save_util import load_from_zip_file
 
 from benchmarks import compare_setups as cs
-from benchmarks import matrix
+from benchmarks import matrix, stats
 from sb3_tennis.callbacks import CSV_FIELDS
 from sb3_tennis.train import Run
 
@@ -167,11 +167,12 @@ def test_an_episode_cap_stops_an_unsolved_run_and_a_higher_one_continues_it(tmp_
 
 
 def test_a_time_cap_stops_a_run_after_its_first_step(tmp_path):
-    setup = cs.BY_NAME["joint-td3"]  # 8 envs: one VecEnv step is 8 timesteps
+    setup = cs.BY_NAME["joint-td3"]
     quiet = dict(smoke=True, after_solve=0, verbose=0, log=lambda *a: None)
     assert cs.launch(setup, 0, tmp_path, caps=cs.Caps(100_000, seconds=0.0), **quiet) == "started"
     row = cs.read_run(cs.run_dir(tmp_path, setup.name, 0))
-    assert row["status"] == "capped" and row["timesteps"] == 8 and row["cap_seconds"] == 0.0
+    step = setup.entry().get("n_envs", 1)  # one VecEnv step: a timestep per env
+    assert row["status"] == "capped" and row["timesteps"] == step and row["cap_seconds"] == 0.0
 
 
 @pytest.mark.slow
@@ -293,8 +294,8 @@ def synthetic_rows(tmp_path):
 
 def test_table_counts_unsolved_seeds_as_never_solving(tmp_path):
     rows = cs.parse_markdown_table(cs.markdown_table(synthetic_rows(tmp_path)))
-    assert [r["setup"] for r in rows] == ["joint-td3", "shared-ddpg"]  # in the matrix's order
-    joint, shared = rows
+    assert [r["setup"] for r in rows] == ["shared-ddpg", "joint-td3"]  # in the matrix's order
+    shared, joint = rows
     assert shared["solved"] == "5/5" and shared["episodes to solve, median (range)"] == "260 (200-350)"
     assert (
         shared["env steps to solve, median"] == "2,600"
@@ -317,7 +318,12 @@ def test_caps_are_reached_at_the_first_of_timesteps_episodes_and_seconds():
     assert cs.Caps(7, 8, 9.0).record() == {"cap": 7, "cap_episodes": 8, "cap_seconds": 9.0}
 
 
-def test_publish_replaces_the_readme_table_and_keeps_the_rest(tmp_path):
+RANKING_PLOTS = ("iqm", "performance_profile", "improvement")
+
+
+def test_publish_replaces_the_readme_table_and_keeps_the_rest(tmp_path, monkeypatch):
+    monkeypatch.setattr(stats, "REPS", 100)  # the ranking's bootstrap: fewer resamples, the same tables
+    monkeypatch.setattr(stats, "POI_REPS", 100)
     rows = [{**dict.fromkeys(cs.CSV_COLUMNS), **r, "wall_clock_s": 360.0} for r in synthetic_rows(tmp_path)]
     rows[1]["resumes"] = 2
     readme = tmp_path / "README.md"
@@ -331,14 +337,22 @@ def test_publish_replaces_the_readme_table_and_keeps_the_rest(tmp_path):
     assert line.startswith("10 runs: 7 solved, 3 capped; 1.0 hours of training")
     assert "maddpg: 0" in line and "joint-td3:" not in line and "shared-ddpg:" not in line
     assert "resumed from a checkpoint: shared-ddpg seed 1." in line
-    table = cs.parse_markdown_table(block[block.index("|") :])
+    table = cs.parse_markdown_table(block[block.index("|") : block.index("Court steps to solve")])
     assert {r["setup"]: r["solved"] for r in table} == {"joint-td3": "2/5", "shared-ddpg": "5/5"}
     assert (tmp_path / "docs" / "benchmark" / "summary.md").read_text() in text
     published = cs.read_csv(tmp_path / "docs" / "benchmark" / "runs.csv")
     assert len(published) == 10 and all(r["run_dir"] == f"{r['setup']}/seed{r['seed']}" for r in published)
-    for name in ("learning_curves.png", "episodes_to_solve.png"):
+    for name in (
+        "learning_curves.png",
+        "episodes_to_solve.png",
+        *(f"benchmark/{n}.png" for n in RANKING_PLOTS),
+    ):
         with Image.open(tmp_path / "docs" / name) as image:
             assert image.format == "PNG"
+    ranking = (tmp_path / "docs" / "benchmark" / "ranking.md").read_text()
+    assert (
+        ranking in text and "| 1 | shared-ddpg | 5 |" in ranking and "| shared-ddpg | joint-td3 |" in ranking
+    )
     cs.publish(rows[:7], tmp_path / "docs", readme)  # again, fewer seeds: the block is replaced, once
     text = readme.read_text()
     assert text.count(cs.PUBLISH_BEGIN) == 1 and "joint-td3: 2, " in text

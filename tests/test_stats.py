@@ -1,0 +1,65 @@
+"""The comparison's ranking with rliable (benchmarks/stats.py), on runs whose answer is known."""
+
+import numpy as np
+import pytest
+from scipy import stats as scipy_stats
+
+from benchmarks import stats
+
+
+def runs(name, steps, unsolved=0, played=None):
+    rows = [
+        dict(setup=name, solved=True, env_steps_to_solve=float(s), env_steps=float(s) + 500) for s in steps
+    ]
+    if unsolved:
+        rows += [dict(setup=name, solved=False, env_steps_to_solve=None, env_steps=float(played))] * unsolved
+    return rows
+
+
+def test_unsolved_runs_count_as_the_most_court_steps_any_run_played():
+    rows = runs("a", [10_000, 20_000]) + runs("b", [], unsolved=2, played=15_000)
+    scores = stats.steps_to_solve(rows, ["b", "a", "c"])
+    assert list(scores) == ["b", "a"]  # in the given order, setups without runs left out
+    assert scores["a"].shape == (2, 1) and scores["a"].ravel().tolist() == [10_000, 20_000]
+    assert scores["b"].ravel().tolist() == [20_500, 20_500]  # behind every solved run, not at its own 15k
+
+
+def test_the_iqm_is_the_interquartile_mean_and_its_interval_holds_it():
+    steps = np.arange(1, 21) * 1000.0
+    (agg,) = stats.aggregates({"a": steps.reshape(-1, 1)}, reps=300).values()
+    assert agg["iqm"] == pytest.approx(scipy_stats.trim_mean(steps, 0.25))
+    assert agg["median"] == pytest.approx(np.median(steps))
+    assert agg["iqm_ci"][0] < agg["iqm"] < agg["iqm_ci"][1] and agg["runs"] == 20
+
+
+def test_a_clear_difference_is_significant_and_two_draws_of_one_setup_are_not():
+    rng = np.random.default_rng(0)
+    fast, slow = rng.normal(25_000, 2_000, 10), rng.normal(45_000, 2_000, 10)
+    same_a, same_b = rng.normal(30_000, 5_000, 5), rng.normal(30_000, 5_000, 5)
+    rows = runs("fast", fast) + runs("slow", slow) + runs("same-a", same_a) + runs("same-b", same_b)
+    result = stats.ranking(rows, ["slow", "same-a", "same-b", "fast"], reps=300)
+    assert result["ranked"][0] == "fast" and result["ranked"][-1] == "slow"
+    poi = result["improvement"]
+    assert poi["fast", "slow"]["p"] == 1.0 and poi["fast", "slow"]["significant"]
+    middle = tuple(result["ranked"][1:3])
+    assert set(middle) == {"same-a", "same-b"}
+    assert not poi[middle]["significant"] and poi[middle]["ci"][0] < 0.5 < poi[middle]["ci"][1]
+    text = stats.markdown(result)
+    assert f"| {middle[0]} | {middle[1]} |" in text and "no: indistinguishable" in text
+    assert "| 1 | fast | 10 |" in text
+
+
+def test_the_profile_counts_the_runs_solved_within_each_budget():
+    rows = runs("a", [1_000, 2_000, 3_000, 4_000]) + runs("b", [], unsolved=4, played=5_000)
+    scores = stats.steps_to_solve(rows, ["a", "b"])
+    profile, cis = stats.profiles(scores, np.array([500.0, 2_500.0, 5_000.0]), reps=100)  # up to the censor
+    assert profile["a"].tolist() == [0.0, 0.5, 1.0] and profile["b"].tolist() == [0.0, 0.0, 0.0]
+    assert cis["a"].shape == (2, 3)
+
+
+def test_the_plots_are_written(tmp_path):
+    rows = runs("a", [1_000, 2_000, 3_000]) + runs("b", [2_500, 4_000]) + runs("c", [], unsolved=1, played=9)
+    result = stats.ranking(rows, ["a", "b", "c"], reps=100)
+    paths = stats.plot(rows, ["a", "b", "c"], result, tmp_path, reps=100)
+    assert [p.name for p in paths] == ["iqm.png", "performance_profile.png", "improvement.png"]
+    assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in paths)
