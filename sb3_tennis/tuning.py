@@ -1,6 +1,6 @@
 """Optuna studies over a Tennis setup's hyperparameters (``python tune.py``).
 
-    python tune.py --view shared --algo td3                      # 10 trials of 100k timesteps each
+    python tune.py --view shared --algo td3                      # 10 trials, 2 seeds of 100k timesteps
     python tune.py --view shared --algo td3 --n-trials 20        # again: 20 more trials, same study
     python tune.py --view joint --algo ddpg --n-timesteps 50000 --export tuned.yml
     python tune.py --storage postgresql://user:pw@db-host/optuna --study-name tennis-td3   # every worker
@@ -11,16 +11,17 @@ project's own entry for the view (``zoo_configs/<algo>.yml``) with the sampled h
 put in, written to ``<study folder>/trials/<number>.yml`` (its scores to ``<number>.csv``). The
 trial trains for ``--n-timesteps`` model timesteps (SB3's ``num_timesteps``, as
 ``--total-timesteps`` of the training command; on the independent view, both learners' together,
-so give it a budget well above 2 x its 2,000-step phases) and stops early once solved. Every trial
-trains with ``--seed``: trials differ by their hyperparameters only.
+so give it a budget well above 2 x its 2,000-step phases), or ``--max-minutes`` of training,
+and stops early once solved. Every trial trains ``--seeds-per-trial`` runs, seeds ``--seed``,
+``--seed`` + 1, ...: trials differ by their hyperparameters only, and one lucky seed does not win.
 
-Objective (maximised): the area under the curve of the 100-episode trailing mean score over the
-budget, as the mean of that trailing mean (over fewer episodes at the start, 0 before the first
-episode ends) at 20 evenly spaced points of the budget; after the task is solved (training
-stops) the last value holds to the end. It is in score units: 0.5 means "as good as solved over
-the whole budget", and a setup that learns sooner scores higher than one that gets as far later.
-At each of the 20 points the trial reports the area so far (the mean over the points up to there)
-to the pruner, which may stop it; a run whose actions, scores or weights become NaN is pruned too.
+Objective (minimised): the court steps to solve (the trailing 100-episode mean reaching 0.5), the
+mean over the trial's seeds. A seed that does not solve within the budget costs more than any that
+does: ``B * (2 - best / 0.5)``, ``B`` the budget in court steps (``--n-timesteps`` over the rows
+of a court step: 2 on the shared view, else 1) and ``best`` its best trailing mean (clipped to
+[0, 0.5]); so among unsolved trials, the one that got closer ranks higher. After each seed the trial
+reports the mean so far to the pruner, which may stop it; a run whose actions, scores or weights
+become NaN is pruned too.
 
 Storage: by default the Optuna journal file ``studies/journal.log`` (no server; several local
 processes may share it; Optuna's journal has no heartbeats, so a killed worker's trial stays
@@ -58,11 +59,11 @@ from stable_baselines3.common.callbacks import BaseCallback
 from sb3_tennis import views
 from sb3_tennis.callbacks import UPDATE_CALLBACKS
 from sb3_tennis.run import Run
-from sb3_tennis.score import ScoreTracker
+from sb3_tennis.score import SOLVED_MEAN, ScoreTracker
 from sb3_tennis.train import ENV_IDS, OBS, VIEWS, Setup, algorithms, stop_signals, zoo_config_path
 
-OBJECTIVE = "auc-mean100-v1"  # stored with the study: the objective's definition, versioned
-OBJECTIVE_POINTS = 20  # evaluation points over the budget: the objective's resolution
+OBJECTIVE = "court-steps-to-solve-v1"  # stored with the study: the objective's definition, versioned
+SEEDS_PER_TRIAL = 2
 DEFAULT_STORAGE = "studies/journal.log"
 CONNECT_TIMEOUT = 5  # seconds, for the reachability check of a database
 DRIVERS = {  # a database URL without a driver: the first of these that is installed
@@ -109,7 +110,9 @@ def _off_policy_params(trial: optuna.Trial, view: str) -> dict[str, Any]:
     train_freq = trial.suggest_categorical("train_freq", [1, 2, 4, 8, 16])
     # gradient steps per transition collected (rl_zoo3 ties gradient_steps to train_freq: 1 per
     # env step); here per row, so that it means the same for every VecEnv width
-    updates = trial.suggest_categorical("updates_per_transition", [0.125, 0.25, 0.5, 1.0])
+    updates = trial.suggest_categorical("updates_per_transition", [0.125, 0.25, 0.5, 1.0, 2.0, 4.0])
+    # or a budget per episode (the default's UpdatesPerEpisodeCallback), which overrides the above
+    per_episode = trial.suggest_categorical("updates_per_episode", [0, 100, 200, 400])
     noise_type = trial.suggest_categorical("noise_type", NOISE_TYPES)
     noise_std = trial.suggest_float("noise_std", 0.05, 0.5)
     net_arch = trial.suggest_categorical("net_arch", list(NET_ARCHS))
@@ -124,6 +127,8 @@ def _off_policy_params(trial: optuna.Trial, view: str) -> dict[str, Any]:
         policy_kwargs=f"dict(net_arch={NET_ARCHS[net_arch]})",
         callback=[{NOISE_CALLBACK: {"noise_type": noise_type, "sigma": noise_std, "theta": 0.15, "dt": 1.0}}],
     )
+    if per_episode:
+        params["callback"].append({UPDATE_CALLBACKS[0]: {"updates": per_episode, "max_per_step": 32}})
     return params
 
 
@@ -210,43 +215,13 @@ class Diverged(optuna.TrialPruned):
 
 
 class TrialProgress:
-    """The objective of one trial as its training goes (see the module docstring)."""
+    """One run of a trial as its training goes: the episodes' scores, the timesteps, the model
+    (for the check of its weights)."""
 
-    def __init__(self, trial: optuna.Trial, budget: int, points: int = OBJECTIVE_POINTS) -> None:
-        self.trial, self.budget, self.points = trial, budget, points
+    def __init__(self) -> None:
         self.tracker = ScoreTracker()
         self.timesteps = 0
-        self.curve: list[float] = []  # the trailing mean at each point passed
         self.model: Any = None
-
-    def trailing_mean(self) -> float:
-        return 0.0 if self.tracker.episodes == 0 else self.tracker.mean
-
-    def due(self) -> bool:
-        return len(self.curve) < self.points and self.timesteps * self.points >= self.budget * (
-            len(self.curve) + 1
-        )
-
-    def area_so_far(self) -> float:
-        return float(np.mean(self.curve)) if self.curve else 0.0
-
-    def record_point(self) -> None:
-        """The next point: report the area so far, and stop if the pruner says so."""
-        self.check_weights()
-        self.curve.append(self.trailing_mean())
-        step = len(self.curve)
-        self.trial.report(self.area_so_far(), step)
-        if step < self.points and self.trial.should_prune():
-            raise optuna.TrialPruned(
-                f"pruned at point {step}/{self.points} (area so far {self.area_so_far():.4f})"
-            )
-
-    def finish(self) -> float:
-        """The objective after training: points not reached (solved early) hold the last value."""
-        while len(self.curve) < self.points:
-            self.curve.append(self.trailing_mean())
-            self.trial.report(self.area_so_far(), len(self.curve))
-        return self.area_so_far()
 
     def check_weights(self) -> None:
         if self.model is None:
@@ -278,9 +253,7 @@ class TrialReportCallback(BaseCallback):
                 if not math.isfinite(score):
                     raise Diverged(f"diverged: episode score {score}")
                 p.tracker.add(score)
-        while p.due():
-            p.record_point()
-        return len(p.curve) < p.points  # the budget is spent (a last step of n_envs rows can pass it)
+        return True
 
 
 @dataclass(frozen=True)
@@ -291,12 +264,24 @@ class StudySetup:
     algo: str
     obs: str
     n_timesteps: int
+    seeds: int = SEEDS_PER_TRIAL
+    max_seconds: float | None = None  # of training per seed
     objective: str = OBJECTIVE
+
+    def budget_court_steps(self) -> float:
+        """``n_timesteps`` in court steps: the shared view steps a court with 2 rows."""
+        return self.n_timesteps / (2 if views.get(self.view).vec_env else 1)
+
+    def cost(self, solved_at_steps: int | None, best_mean: float | None) -> float:
+        """One seed's part of the objective (see the module docstring)."""
+        if solved_at_steps is not None:
+            return float(solved_at_steps)
+        best = min(max(best_mean or 0.0, 0.0), SOLVED_MEAN)
+        return self.budget_court_steps() * (2.0 - best / SOLVED_MEAN)
 
 
 def run_trial(trial: optuna.Trial, setup: StudySetup, seed: int, folder: Path) -> float:
     """Train the trial's entry through the training command; the objective's value."""
-    from sb3_tennis.train import train
 
     entry = build_entry(setup.view, setup.algo, SAMPLE_PARAMS[setup.algo](trial, setup.view))
     trial.set_user_attr("entry", entry)
@@ -308,8 +293,31 @@ def run_trial(trial: optuna.Trial, setup: StudySetup, seed: int, folder: Path) -
     header = f"# tune.py trial {trial.number}. Train: {train_it} --config {config}\n"
     config.write_text(header + yaml.safe_dump({ENV_IDS[setup.view]: entry}, sort_keys=False))
 
-    progress = TrialProgress(trial, setup.n_timesteps)
-    run_dir = Path(tempfile.mkdtemp(prefix=f"{trial.number}-run-", dir=trials))
+    runs = []
+    for k in range(setup.seeds):
+        run = train_seed(trial, setup, seed + k, config, trials / f"{trial.number}-seed{seed + k}.csv")
+        runs.append(run)
+        trial.set_user_attr("runs", runs)
+        value = float(np.mean([r["cost"] for r in runs]))
+        trial.report(value, k + 1)
+        if k + 1 < setup.seeds and trial.should_prune():
+            trial.set_user_attr(
+                "pruned", f"pruned after seed {k + 1}/{setup.seeds} (mean so far {value:,.0f})"
+            )
+            raise optuna.TrialPruned(trial.user_attrs["pruned"])
+    trial.set_user_attr("solved", sum(r["solved_at"] is not None for r in runs))
+    return value
+
+
+def train_seed(
+    trial: optuna.Trial, setup: StudySetup, seed: int, config: Path, scores: Path
+) -> dict[str, Any]:
+    """One seed of a trial: train the entry through the training command; what the objective needs."""
+    from sb3_tennis.plot import read_scores
+    from sb3_tennis.train import train
+
+    progress = TrialProgress()
+    run_dir = Path(tempfile.mkdtemp(prefix=f"{trial.number}-run-", dir=scores.parent))
     try:
         summary = train(
             Setup(
@@ -320,6 +328,7 @@ def run_trial(trial: optuna.Trial, setup: StudySetup, seed: int, folder: Path) -
                 config=str(config),
                 total_timesteps=setup.n_timesteps,
                 stop_on_solved=True,
+                max_seconds=setup.max_seconds,
             ),
             out=run_dir,
             progress_bar=False,
@@ -338,15 +347,24 @@ def run_trial(trial: optuna.Trial, setup: StudySetup, seed: int, folder: Path) -
         trial.set_user_attr("error", f"{type(e).__name__}: {e}")
         raise
     finally:
-        trial.set_user_attr("timesteps", progress.timesteps)
-        trial.set_user_attr("episodes", progress.tracker.episodes)
-        if (scores := Run(run_dir).scores_csv).exists():
-            shutil.copy(scores, trials / f"{trial.number}.csv")
+        if (csv := Run(run_dir).scores_csv).exists():
+            shutil.copy(csv, scores)
         shutil.rmtree(run_dir, ignore_errors=True)
-    value = progress.finish()
-    for key in ("solved_at", "best_mean", "env_steps"):
-        trial.set_user_attr(key, summary[key])
-    return value
+    progress.check_weights()
+    solved_at = summary["solved_at"]
+    steps = read_scores(scores).get("steps", []) if scores.exists() else []
+    at_solve = int(steps[solved_at - 1]) if solved_at and len(steps) >= solved_at else None
+    return {
+        "seed": seed,
+        "solved_at": solved_at,
+        "court_steps_to_solve": at_solve,
+        "best_mean": summary["best_mean"],
+        "episodes": summary["episodes"],
+        "env_steps": summary["env_steps"],
+        "timesteps": progress.timesteps,
+        "wall_clock": summary["wall_clock"],
+        "cost": setup.cost(at_solve if solved_at else None, summary["best_mean"]),
+    }
 
 
 def worker_name() -> str:
@@ -475,15 +493,14 @@ def make_sampler(name: str, seed: int | None, n_startup_trials: int) -> optuna.s
     }[name]()
 
 
-def make_pruner(name: str, n_startup_trials: int) -> optuna.pruners.BasePruner:
+def make_pruner(name: str, n_startup_trials: int, seeds: int = SEEDS_PER_TRIAL) -> optuna.pruners.BasePruner:
+    """The pruner, on the trial's mean cost after each of its ``seeds`` seeds."""
     if name not in PRUNERS:
         raise TuneError(f"unknown pruner {name!r}; expected one of {list(PRUNERS)}")
     if name == "median":
-        return optuna.pruners.MedianPruner(n_startup_trials, n_warmup_steps=OBJECTIVE_POINTS // 4)
+        return optuna.pruners.MedianPruner(n_startup_trials, n_warmup_steps=0)
     if name == "hyperband":
-        return optuna.pruners.HyperbandPruner(
-            min_resource=2, max_resource=OBJECTIVE_POINTS, reduction_factor=3
-        )
+        return optuna.pruners.HyperbandPruner(min_resource=1, max_resource=max(seeds, 2), reduction_factor=2)
     return optuna.pruners.NopPruner()
 
 
@@ -504,7 +521,7 @@ def open_study(
     study = optuna.create_study(
         storage=storage,
         study_name=name,
-        direction="maximize",
+        direction="minimize",
         sampler=sampler,
         pruner=pruner,
         load_if_exists=True,
@@ -512,9 +529,9 @@ def open_study(
     wanted = asdict(setup)
     has_trials = bool(study.get_trials(deepcopy=False))  # before the attrs: tune.py sets them first
     stored = study.user_attrs.get("setup")
-    if study.direction != optuna.study.StudyDirection.MAXIMIZE:
+    if study.direction != optuna.study.StudyDirection.MINIMIZE:
         raise TuneError(
-            f"study {name!r} exists and minimises; tune.py's studies maximise: pick another --study-name"
+            f"study {name!r} exists and maximises; tune.py's studies minimise: pick another --study-name"
         )
     if stored is None:
         if has_trials:
@@ -536,10 +553,10 @@ def open_study(
 def trial_line(trial: optuna.trial.FrozenTrial) -> str:
     state = trial.state.name
     if trial.state == optuna.trial.TrialState.COMPLETE:
-        value = f"value {trial.value:.4f}"
+        value = f"value {trial.value:,.0f}"
     elif trial.intermediate_values:
         step = max(trial.intermediate_values)
-        value = f"at point {step}/{OBJECTIVE_POINTS}: {trial.intermediate_values[step]:.4f}"
+        value = f"after seed {step}: {trial.intermediate_values[step]:,.0f}"
     else:
         value = "no value"
     seconds = trial.duration.total_seconds() if trial.duration else float("nan")
@@ -558,11 +575,11 @@ def format_params(params: dict[str, Any]) -> str:
 def best_trial(
     study: optuna.Study, trials: list[optuna.trial.FrozenTrial] | None = None
 ) -> optuna.trial.FrozenTrial | None:
-    """The complete trial of highest value, among ``trials`` (default: the study's now)."""
+    """The complete trial of lowest value, among ``trials`` (default: the study's now)."""
     if trials is None:
         trials = study.get_trials(deepcopy=False)
     complete = [t for t in trials if t.state == optuna.trial.TrialState.COMPLETE]
-    return max(complete, key=lambda t: t.value) if complete else None
+    return min(complete, key=lambda t: t.value) if complete else None
 
 
 def write_plots(study: optuna.Study, folder: Path) -> list[str]:
@@ -606,8 +623,10 @@ def export_entry(study: optuna.Study, trial: optuna.trial.FrozenTrial, setup: St
         )
     header = (
         f"# {setup.algo.upper()} on the {setup.view} view ({setup.obs} observations), tuned by tune.py:\n"
-        f"# study {study.study_name!r}, trial {trial.number}, objective {trial.value:.4f}\n"
-        f"# ({OBJECTIVE}: area under the 100-episode mean score, {setup.n_timesteps} timesteps per trial).\n"
+        f"# study {study.study_name!r}, trial {trial.number} of {len(study.trials)}, "
+        f"objective {trial.value:,.0f}\n"
+        f"# ({OBJECTIVE}: court steps to solve, the mean over {setup.seeds} seeds of {setup.n_timesteps} "
+        "timesteps each).\n"
         f"# Train: python -m sb3_tennis.train --view {setup.view} --algo {setup.algo} --obs {setup.obs} "
         f"--config {path}\n"
     )
@@ -642,7 +661,16 @@ def parser() -> argparse.ArgumentParser:
         "--seed",
         type=int,
         default=0,
-        help="seed of every trial's training; with the process id, of the sampler",
+        help="the first seed of every trial's runs; with the process id, the sampler's seed",
+    )
+    p.add_argument(
+        "--seeds-per-trial",
+        type=int,
+        default=SEEDS_PER_TRIAL,
+        help=f"runs per trial, seeds --seed, --seed+1, ... (default {SEEDS_PER_TRIAL})",
+    )
+    p.add_argument(
+        "--max-minutes", type=float, default=None, help="training minutes per run of a trial (default: none)"
     )
     p.add_argument(
         "--storage",
@@ -701,18 +729,20 @@ def check_args(args: argparse.Namespace) -> StudySetup:
     for flag in ("n_trials", "n_startup_trials", "max_retry"):
         if getattr(args, flag) < 0:
             raise TuneError(f"--{flag.replace('_', '-')} {getattr(args, flag)}: must be >= 0")
-    for flag in ("n_timesteps", "heartbeat_interval"):
+    for flag in ("n_timesteps", "heartbeat_interval", "seeds_per_trial"):
         if getattr(args, flag) <= 0:
             raise TuneError(f"--{flag.replace('_', '-')} {getattr(args, flag)}: must be > 0")
-    if args.grace_period is not None and args.grace_period <= 0:
-        raise TuneError(f"--grace-period {args.grace_period}: must be > 0")
+    for flag in ("grace_period", "max_minutes"):
+        if getattr(args, flag) is not None and getattr(args, flag) <= 0:
+            raise TuneError(f"--{flag.replace('_', '-')} {getattr(args, flag)}: must be > 0")
     name = args.study_name
     if name is not None and (not name or Path(name).name != name or name in (".", "..") or "\\" in name):
         raise TuneError(
             f"--study-name {name!r}: a study name is also its folder's name under studies/, so one plain "
             "name (no '/', '\\' or '..')"
         )
-    return StudySetup(args.view, args.algo, args.obs, args.n_timesteps)
+    max_seconds = None if args.max_minutes is None else 60.0 * args.max_minutes
+    return StudySetup(args.view, args.algo, args.obs, args.n_timesteps, args.seeds_per_trial, max_seconds)
 
 
 def tune(argv: list[str] | None = None) -> dict[str, Any]:
@@ -720,7 +750,7 @@ def tune(argv: list[str] | None = None) -> dict[str, Any]:
     args = parser().parse_args(argv)
     setup = check_args(args)
     sampler = make_sampler(args.sampler, sampler_seed(args.seed), args.n_startup_trials)
-    pruner = make_pruner(args.pruner, args.n_startup_trials)
+    pruner = make_pruner(args.pruner, args.n_startup_trials, setup.seeds)
     name = args.study_name or f"{setup.view}-{setup.algo}-{setup.obs}-{setup.n_timesteps}"
     if args.n_trials == 0 and (file := storage_file(args.storage)) is not None and not file.is_file():
         raise TuneError(f"--n-trials 0 reports on an existing study; storage {args.storage!r} does not exist")
@@ -734,7 +764,7 @@ def tune(argv: list[str] | None = None) -> dict[str, Any]:
     folder = Path(args.out or f"studies/{name}")
     print(
         f"study {name!r} in {shown_storage(args.storage)}: {len(study.trials)} trials so far; "
-        f"{args.n_trials} more of {setup.n_timesteps} timesteps "
+        f"{args.n_trials} more of {setup.seeds} seeds x {setup.n_timesteps} timesteps "
         f"({setup.view} view, {setup.algo}, {setup.obs} observations)",
         flush=True,
     )
@@ -795,7 +825,7 @@ def tune(argv: list[str] | None = None) -> dict[str, Any]:
     else:
         summary["best"] = {"number": best.number, "value": best.value, "params": best.params}
         print(
-            f"best: trial {best.number} of {len(finished)} finished, value {best.value:.4f}; "
+            f"best: trial {best.number} of {len(finished)} finished, value {best.value:,.0f}; "
             f"params {format_params(best.params)}"
         )
     summary["plots"] = write_plots(study, folder)

@@ -24,8 +24,9 @@ from rl_zoo3.exp_manager import ExperimentManager
 from stable_baselines3 import TD3
 
 from sb3_tennis import tuning, zoo
-from sb3_tennis.callbacks import ActionNoiseCallback
+from sb3_tennis.callbacks import ActionNoiseCallback, UpdatesPerEpisodeCallback
 from sb3_tennis.config import accepted_keys, read_entry, resolve
+from sb3_tennis.score import ScoreTracker
 from sb3_tennis.train import ENV_IDS, VIEWS, algorithms, make_env
 from sb3_tennis.train import main as train_main
 from tests import zoo_reading
@@ -38,18 +39,19 @@ BUDGET = 300  # timesteps per trial
 FAST = ["--n-timesteps", str(BUDGET), "--no-progress-bar"]
 
 
-def objective_from_scores(csv_path, budget, rows):
-    """The objective recomputed from the run's own scores.csv (TennisScoreCallback's rows): the
-    shared view steps 2 rows (timesteps) per court step; a point is taken after the VecEnv step
-    that reaches k/20 of the budget."""
+def cost_from_scores(csv_path, budget_court_steps):
+    """One seed's part of the objective, recomputed from its run's own scores.csv
+    (TennisScoreCallback's rows): the court steps at the solve, else the budget times
+    (2 - best trailing mean / 0.5)."""
     with open(csv_path, newline="") as f:
-        episodes = [(2 * int(r["steps"]), float(r["score"])) for r in csv.DictReader(f)]
-    points = []
-    for k in range(1, tuning.OBJECTIVE_POINTS + 1):
-        t_k = math.ceil(k * budget / tuning.OBJECTIVE_POINTS / rows) * rows
-        done = [score for t, score in episodes if t <= t_k]
-        points.append(float(np.mean(done[-100:])) if done else 0.0)
-    return float(np.mean(points))
+        rows = list(csv.DictReader(f))
+    tracker = ScoreTracker()
+    for r in rows:
+        tracker.add(float(r["score"]))
+    if tracker.solved_at is not None:
+        return float(rows[tracker.solved_at - 1]["steps"])
+    best = 0.0 if tracker.best_mean == -math.inf else min(max(tracker.best_mean, 0.0), 0.5)
+    return budget_court_steps * (2 - best / 0.5)
 
 
 @pytest.fixture(scope="module")
@@ -82,23 +84,32 @@ def test_tiny_study_reports_its_objective_writes_plots_and_export(tiny_study):
         "algo": "td3",
         "obs": "local",
         "n_timesteps": BUDGET,
+        "seeds": 2,
+        "max_seconds": None,
         "objective": tuning.OBJECTIVE,
     }
     trials = study.get_trials()
     assert [t.state for t in trials] == [TrialState.COMPLETE] * 2
     for t in trials:
-        # reported during training at 20 points; the value is the last report
-        assert sorted(t.intermediate_values) == list(range(1, tuning.OBJECTIVE_POINTS + 1))
-        assert t.value == pytest.approx(t.intermediate_values[tuning.OBJECTIVE_POINTS])
-        scores = folder / "studies" / summary["study"] / "trials" / f"{t.number}.csv"
+        # reported after each seed; the value is the last report, the mean of the seeds' costs
+        assert sorted(t.intermediate_values) == [1, 2]
+        assert t.value == pytest.approx(t.intermediate_values[2])
+        runs = t.user_attrs["runs"]
+        assert [r["seed"] for r in runs] == [0, 1]
         rows = 2 * t.params["n_courts"]
-        assert t.value == pytest.approx(objective_from_scores(scores, BUDGET, rows), abs=1e-9)
-        assert t.user_attrs["episodes"] == len(scores.read_text().splitlines()) - 1 > 0
-        assert t.user_attrs["timesteps"] == math.ceil(BUDGET / rows) * rows  # the budget, to a VecEnv step
+        costs = []
+        for run in runs:
+            scores = folder / "studies" / summary["study"] / "trials" / f"{t.number}-seed{run['seed']}.csv"
+            costs.append(cost_from_scores(scores, BUDGET / 2))
+            assert run["cost"] == pytest.approx(costs[-1])
+            assert run["episodes"] == len(scores.read_text().splitlines()) - 1 > 0
+            # the budget, to SB3's rollout of train_freq VecEnv steps
+            assert BUDGET <= run["timesteps"] < BUDGET + rows * t.params["train_freq"]
+        assert t.value == pytest.approx(np.mean(costs)) and t.value > BUDGET / 2  # unsolved: above the budget
         assert t.user_attrs["worker"].endswith(f":{os.getpid()}")
-        entry = scores.with_suffix(".yml")  # the trial's entry, as the training command reads it
+        entry = folder / "studies" / summary["study"] / "trials" / f"{t.number}.yml"  # as train reads it
         assert yaml.safe_load(entry.read_text()) == {ENV_IDS["shared"]: t.user_attrs["entry"]}
-    best = max(trials, key=lambda t: t.value)
+    best = min(trials, key=lambda t: t.value)
     assert summary["best"]["number"] == best.number and summary["best"]["value"] == best.value
     for name in ("optimization_history.png", "param_importances.png"):
         png = folder / "studies" / summary["study"] / name
@@ -142,9 +153,17 @@ def test_exported_entry_loads_in_the_config_loader_and_trains(tiny_study, tmp_pa
     assert hp.policy == ("MlpPolicy" if p["network"] == "mlp" else "CoursePolicy")
     assert entry["n_steps"] == p["n_steps"]
     assert entry["policy_delay"] == p["policy_delay"] and isinstance(entry["n_timesteps"], int)
-    ((cls, kwargs),) = hp.callbacks  # the noise callback only
+    (cls, kwargs), *updates = hp.callbacks  # the noise callback, then the sampled update budget if any
     assert cls is ActionNoiseCallback and kwargs["sigma"] == p["noise_std"]
     assert kwargs["noise_type"] == p["noise_type"] and kwargs["dt"] == 1.0
+    if p["updates_per_episode"]:
+        ((cls, kwargs),) = updates
+        assert cls is UpdatesPerEpisodeCallback and kwargs == {
+            "updates": p["updates_per_episode"],
+            "max_per_step": 32,
+        }
+    else:
+        assert updates == []
     assert "TrialReportCallback" not in export.read_text()
     # rl_zoo3 reads it as the project does (the shared view through the project's zoo entry point)
     rl_zoo3 = zoo_reading.rl_zoo3_reading(
@@ -264,14 +283,25 @@ def test_a_diverging_run_is_a_pruned_trial_and_the_study_goes_on(tmp_path, monke
     assert study.trials[0].user_attrs["pruned"].startswith("diverged: non-finite")
 
 
-def test_the_pruner_stops_a_trial_during_training(tmp_path, monkeypatch):
+def test_the_pruner_stops_a_trial_after_its_first_seed(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(tuning, "make_pruner", lambda name, n: optuna.pruners.ThresholdPruner(lower=10.0))
-    summary = tuning.main(["--n-trials", "1", "--n-timesteps", "2000", "--no-progress-bar"])
+    monkeypatch.setattr(
+        tuning, "make_pruner", lambda name, n, seeds: optuna.pruners.ThresholdPruner(upper=1.0)
+    )
+    summary = tuning.main(["--n-trials", "1", "--no-progress-bar", *FAST])
     (trial,) = load(tmp_path, summary).trials
     assert trial.state == TrialState.PRUNED and list(trial.intermediate_values) == [1]
-    rows = 2 * trial.params["n_courts"]  # stopped at the first point: 1/20 of the budget
-    assert trial.user_attrs["timesteps"] == math.ceil(2000 / tuning.OBJECTIVE_POINTS / rows) * rows
+    assert [r["seed"] for r in trial.user_attrs["runs"]] == [0]  # the second seed never trained
+    assert trial.user_attrs["pruned"].startswith("pruned after seed 1/2")
+
+
+def test_the_objective_ranks_solved_seeds_by_court_steps_and_unsolved_ones_by_their_best_mean():
+    setup = tuning.StudySetup("shared", "ddpg", "local", 100_000)
+    assert setup.budget_court_steps() == 50_000
+    assert tuning.StudySetup("joint", "ddpg", "local", 100_000).budget_court_steps() == 100_000
+    assert setup.cost(26_000, 0.6) == 26_000 < setup.cost(49_000, 0.5) < setup.cost(None, 0.49)
+    assert setup.cost(None, 0.49) < setup.cost(None, 0.1) < setup.cost(None, None) == 100_000
+    assert setup.cost(None, -1.0) == 100_000 and setup.cost(None, 0.25) == 75_000
 
 
 # --- many workers on the CI's PostgreSQL ---------------------------------------------------------
