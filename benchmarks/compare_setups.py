@@ -9,6 +9,8 @@ solved or a cap, and report episodes, environment steps, gradient steps and wall
     python benchmarks/compare_setups.py --publish               # and the table into docs/benchmark.md
     python benchmarks/compare_setups.py --list                  # the matrix, with each row's command
     python benchmarks/compare_setups.py --smoke                 # CI: 1 seed, 400 timesteps, tiny nets
+    python benchmarks/compare_setups.py --storage postgresql://user@host/db   # a worker (any machine)
+    python benchmarks/compare_setups.py --storage postgresql://user@host/db --report   # from the storage
 
 The matrix (``SETUPS``; "setup N" is the seed report's numbering):
 
@@ -78,11 +80,18 @@ Outputs in ``--out``: ``runs.csv``, ``learning_curves.png`` (per setup, the medi
 seeds of the trailing 100-episode mean against episodes, a run that stopped held at its last value),
 ``episodes_to_solve.png`` (per setup, a box over the solved seeds and every seed as a point; a run
 not solved within its cap is drawn, marked x, on a "not solved" line above all the others) and
-``summary.md`` (the Markdown table, also printed). ``--publish`` also puts them where the docs
-show them, since the run folders stay on the machine that trained them (gitignored): the table,
-after a line of totals, between docs/benchmark.md's ``PUBLISH_BEGIN`` and ``PUBLISH_END`` lines, the plots
-in ``docs/``, and runs.csv and summary.md in ``docs/benchmark/``. Medians in the table count an
-unsolved seed as never solving: a setup that solved on fewer than half its seeds has no median ("unsolved").
+``summary.md`` (the Markdown table, also printed); ``--report`` and ``--publish`` add rliable's
+ranking (``benchmarks/stats.py``: ``ranking.md``, ``iqm.png``, ``performance_profile.png``,
+``improvement.png``). ``--publish`` also puts them where the docs show them, since the run folders
+stay on the machine that trained them (gitignored): the table, after a line of totals, and the
+ranking between docs/benchmark.md's ``PUBLISH_BEGIN`` and ``PUBLISH_END`` lines, the plots, runs.csv,
+summary.md and ranking.md in ``docs/benchmark/``. Medians in the table count an unsolved seed as
+never solving: a setup that solved on fewer than half its seeds has no median ("unsolved").
+
+With ``--storage`` (a journal file or a database URL, as tune.py takes), the command is a worker of
+the matrix as an Optuna study (``benchmarks/matrix_study.py``): the same command on every machine,
+each run recorded in the storage, ``--report``/``--publish`` built from the storage alone, a killed
+worker's run retried by another.
 
 The smoke mode (``--smoke``, into ``benchmarks/results-smoke/`` by default) runs every row of the
 matrix with its own view and algorithm for one seed and 400 timesteps, the entry overridden with tiny

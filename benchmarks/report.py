@@ -234,9 +234,9 @@ def totals(rows: list[dict[str, Any]]) -> str:
 
 def publish(rows: list[dict[str, Any]], docs: Path, page: Path) -> None:
     """Put a full benchmark's results where the docs show them: the table (with ``totals``) between
-    the ``PUBLISH_BEGIN`` and ``PUBLISH_END`` lines of ``page`` (docs/benchmark.md), the plots in
-    ``docs``, and runs.csv (run folders relative to the results folder) and summary.md in
-    ``docs/benchmark/``."""
+    the ``PUBLISH_BEGIN`` and ``PUBLISH_END`` lines of ``page`` (docs/benchmark.md), then rliable's
+    ranking (``rank``); the plots, runs.csv (run folders relative to the results folder), summary.md
+    and ranking.md in ``docs/benchmark/``."""
     text = Path(page).read_text()
     begin, end = text.find(PUBLISH_BEGIN), text.find(PUBLISH_END)
     if begin < 0 or end < begin:
@@ -248,8 +248,8 @@ def publish(rows: list[dict[str, Any]], docs: Path, page: Path) -> None:
     relative = ({**r, "run_dir": f"{r['setup']}/seed{r['seed']}"} for r in rows)
     write_csv(relative, docs / "benchmark" / "runs.csv")
     _write(docs / "benchmark" / "summary.md", table)
-    plot_learning_curves(rows, docs / "learning_curves.png")
-    plot_episodes_to_solve(rows, docs / "episodes_to_solve.png")
+    plot_learning_curves(rows, docs / "benchmark" / "learning_curves.png")
+    plot_episodes_to_solve(rows, docs / "benchmark" / "episodes_to_solve.png")
     ranking = rank(rows, docs / "benchmark")
     block = f"{PUBLISH_BEGIN}\n{totals(rows)}\n\n{table}\n{ranking}\n{PUBLISH_END}"
     _write(Path(page), text[:begin] + block + text[end + len(PUBLISH_END) :])

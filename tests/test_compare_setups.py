@@ -342,12 +342,8 @@ def test_publish_replaces_the_readme_table_and_keeps_the_rest(tmp_path, monkeypa
     assert (tmp_path / "docs" / "benchmark" / "summary.md").read_text() in text
     published = cs.read_csv(tmp_path / "docs" / "benchmark" / "runs.csv")
     assert len(published) == 10 and all(r["run_dir"] == f"{r['setup']}/seed{r['seed']}" for r in published)
-    for name in (
-        "learning_curves.png",
-        "episodes_to_solve.png",
-        *(f"benchmark/{n}.png" for n in RANKING_PLOTS),
-    ):
-        with Image.open(tmp_path / "docs" / name) as image:
+    for name in ("learning_curves", "episodes_to_solve", *RANKING_PLOTS):
+        with Image.open(tmp_path / "docs" / "benchmark" / f"{name}.png") as image:
             assert image.format == "PNG"
     ranking = (tmp_path / "docs" / "benchmark" / "ranking.md").read_text()
     assert (
