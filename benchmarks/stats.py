@@ -23,6 +23,7 @@ CONFIDENCE = 0.95
 REPS = 2_000  # bootstrap resamples of the aggregates (as rliable's own profiles)
 POI_REPS = 1_000  # of the probability of improvement (a Mann-Whitney U test per resample)
 PROFILE_POINTS = 60
+MIN_RUNS = 3  # runs per setup below which a bootstrap interval says nothing: no verdict
 
 
 def _rliable():
@@ -92,7 +93,8 @@ def improvement(
 ) -> dict[tuple[str, str], dict[str, Any]]:
     """P(X < Y): the probability that a run of setup X solves in fewer court steps than a run of Y
     (rliable's probability of improvement on negated steps), with its 95% interval; ``significant``
-    when the interval excludes 0.5 (``reps`` resamples, default ``POI_REPS``)."""
+    when the interval excludes 0.5, None (no verdict) when a setup has fewer than ``MIN_RUNS`` runs
+    (``reps`` resamples, default ``POI_REPS``)."""
     _, metrics = _rliable()
     reps = reps or POI_REPS
     data = {f"{x},{y}": (-scores[x], -scores[y]) for x, y in pairs}
@@ -103,7 +105,9 @@ def improvement(
         out[x, y] = {
             "p": float(points[f"{x},{y}"]),
             "ci": (low, high),
-            "significant": low > 0.5 or high < 0.5,
+            "significant": (low > 0.5 or high < 0.5)
+            if min(len(scores[x]), len(scores[y])) >= MIN_RUNS
+            else None,
         }
     return out
 
@@ -160,7 +164,9 @@ def markdown(result: dict[str, Any]) -> str:
     lines += ["", "Probability that a run of X solves in fewer court steps than a run of Y:", ""]
     lines += ["| X | Y | P(X faster) (95% CI) | significant |", "|---|---|---:|---|"]
     for (x, y), p in result["improvement"].items():
-        verdict = "yes" if p["significant"] else "no: indistinguishable"
+        verdict = {True: "yes", False: "no: indistinguishable", None: f"too few runs (under {MIN_RUNS})"}[
+            p["significant"]
+        ]
         lines.append(f"| {x} | {y} | {p['p']:.2f} ({p['ci'][0]:.2f}-{p['ci'][1]:.2f}) | {verdict} |")
     return "\n".join(lines) + "\n"
 

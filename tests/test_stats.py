@@ -49,6 +49,15 @@ def test_a_clear_difference_is_significant_and_two_draws_of_one_setup_are_not():
     assert "| 1 | fast | 10 |" in text
 
 
+def test_with_too_few_runs_no_difference_is_called_significant():
+    rows = runs("a", [1_000, 1_100]) + runs("b", [9_000, 9_500, 9_900])
+    result = stats.ranking(rows, ["a", "b"], reps=100)
+    assert (
+        result["improvement"]["a", "b"]["p"] == 1.0 and result["improvement"]["a", "b"]["significant"] is None
+    )
+    assert "too few runs (under 3)" in stats.markdown(result)
+
+
 def test_the_profile_counts_the_runs_solved_within_each_budget():
     rows = runs("a", [1_000, 2_000, 3_000, 4_000]) + runs("b", [], unsolved=4, played=5_000)
     scores = stats.steps_to_solve(rows, ["a", "b"])

@@ -2,6 +2,8 @@
 # views, in rl-baselines3-zoo's schema (entries keyed by env id). A stochastic policy: it explores by
 # its own entropy, so no action noise. Read by `python -m sb3_tennis.train --algo tqc` and by rl_zoo3
 # itself (--conf-file zoo_configs/tqc.yml).
+# Not measured yet on this court (the levers crossq-1court and tqc-1court of docs/learning.md are
+# unrun): the hand-set 8-court entries.
 
 sb3_tennis/TennisShared-v0:
   n_timesteps: !!float 2e6
