@@ -243,7 +243,13 @@ def run_study(args: argparse.Namespace, out: Path) -> None:
         args.heartbeat_interval, args.grace_period,
     )  # fmt: skip
     Path(out).mkdir(parents=True, exist_ok=True)
-    matrix_study.work(study, Path(out), caps, after_solve, args.smoke)
+    from sb3_tennis.train import Interrupted
+
+    try:
+        matrix_study.work(study, Path(out), caps, after_solve, args.smoke)
+    except Interrupted as e:
+        print(f"{e}: the run in progress is checkpointed and queued again in study {name!r}", file=sys.stderr)
+        sys.exit(128 + e.signum)
     report_rows(matrix_study.rows(study), out)
 
 

@@ -17,7 +17,8 @@ worker that stops sending heartbeats for ``grace_period`` seconds has its trial 
 Optuna's ``RetryHeartbeatStaleTrialCallback`` queues a copy of it for the next free worker; that
 worker resumes the run from its checkpoint where the run folder is on its machine (a shared
 ``--out``), and starts it again elsewhere. A journal file has no heartbeats: there, a RUNNING trial
-of a dead worker process on the same machine is failed and queued again the same way.
+of a dead worker process on the same machine is failed and queued again the same way. A worker
+stopped by SIGINT or SIGTERM checkpoints its run, queues it again and exits (130 or 143).
 
 The study records the grid, caps and after-solve episodes it was created with; a worker started
 with other ones is refused, naming them.
@@ -39,6 +40,7 @@ from optuna.storages._heartbeat import is_heartbeat_enabled
 
 from benchmarks.matrix import BY_NAME, CSV_COLUMNS, BenchSetup, Caps, launch, read_run, run_dir
 from sb3_tennis.plot import read_scores
+from sb3_tennis.train import Interrupted
 from sb3_tennis.tuning import open_storage
 
 DEFAULT_STUDY = "tennis-matrix"
@@ -159,7 +161,13 @@ def run_point(
     name = trial.suggest_categorical("setup", space["setup"])
     seed = int(trial.suggest_categorical("seed", space["seed"]))
     trial.set_user_attr("worker", worker_name())
-    launch(BY_NAME[name], seed, out, caps, after_solve, smoke, verbose=0, log=log, wait=True)
+    try:
+        launch(BY_NAME[name], seed, out, caps, after_solve, smoke, verbose=0, log=log, wait=True)
+    except Interrupted:  # SIGINT/SIGTERM: the run is checkpointed; queue it again, then stop the worker
+        trial.study.enqueue_trial(
+            {"setup": name, "seed": seed}, user_attrs={"interrupted_trial": trial.number}
+        )
+        raise
     folder = run_dir(out, name, seed)
     row = read_run(folder)
     if row is None:

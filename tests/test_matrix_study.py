@@ -183,3 +183,30 @@ def test_a_killed_worker_loses_only_its_run_which_the_other_redoes(pg_matrix, tm
     )
     study = optuna.load_study(study_name=name, storage=storage)
     assert len(ms.rows(study)) == 6 and json.dumps(ms.rows(study))  # the table, from the storage alone
+
+
+@pytest.mark.slow
+def test_a_stopped_worker_queues_its_run_again_and_the_next_one_finishes_it(tmp_path):
+    journal, out = tmp_path / "j.log", tmp_path / "out"
+    cmd = [sys.executable, str(ROOT / "benchmarks" / "compare_setups.py"), "--smoke", "--only", *SETUPS]
+    cmd += ["--seeds", "0", "1", "--storage", str(journal), "--study-name", "m", "--out", str(out)]
+    first = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not list(out.glob("*/seed*/scores.csv")):  # a run has begun training
+        assert time.monotonic() < deadline and first.poll() is None, "no run to stop"
+        time.sleep(0.05)
+    first.send_signal(signal.SIGTERM)
+    _, err = first.communicate(timeout=120)
+    assert first.returncode == 143 and "checkpointed and queued again in study 'm'" in err
+    study = optuna.load_study(study_name="m", storage=tuning.open_storage(str(journal)))
+    (stopped,) = [t for t in study.get_trials() if t.state == TrialState.FAIL]
+    (queued,) = [t for t in study.get_trials() if t.state == TrialState.WAITING]
+    assert queued.user_attrs["interrupted_trial"] == stopped.number
+    assert ms._point(queued) == (stopped.params["setup"], stopped.params["seed"])
+    second = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert second.returncode == 0, second.stderr[-3000:]
+    assert "4 of 4 runs done" in second.stdout
+    study = optuna.load_study(study_name="m", storage=tuning.open_storage(str(journal)))
+    done = [t for t in study.get_trials() if t.state == TrialState.COMPLETE]
+    assert sorted(ms._point(t) for t in done) == sorted((n, s) for s in (0, 1) for n in SETUPS)
+    assert [t for t in done if t.user_attrs.get("interrupted_trial") == stopped.number]
