@@ -18,7 +18,7 @@ import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_tennis import views
-from sb3_tennis.callbacks import UPDATE_CALLBACKS
+from sb3_tennis.callbacks import UPDATE_CALLBACKS, callback_name
 from sb3_tennis.core import N_COURTS, CourtSettings
 from sb3_tennis.plot import read_scores
 from sb3_tennis.run import Run, atomic_write
@@ -188,10 +188,6 @@ def find_score_callback(callback: Any) -> Any:
     return None
 
 
-def _callback_name(spec: Any) -> str:
-    return next(iter(spec)) if isinstance(spec, dict) else str(spec)
-
-
 def callback_list(spec: Any) -> list[Any]:
     """A zoo entry's ``callback:`` as a list, without the after-solve stop."""
     items = [] if spec is None else spec if isinstance(spec, list) else [spec]
@@ -327,7 +323,7 @@ def smoke_entry(bench_setup: BenchSetup) -> dict[str, Any]:
     entry = {**bench_setup.entry(), **SMOKE_OVERRIDES}
     entry.pop("n_timesteps", None)
     # callbacks that set gradient_steps themselves would undo the override's 1 per step
-    kept = [c for c in callback_list(entry.get("callback")) if _callback_name(c) not in UPDATE_CALLBACKS]
+    kept = [c for c in callback_list(entry.get("callback")) if callback_name(c) not in UPDATE_CALLBACKS]
     entry["callback"] = kept
     return entry
 

@@ -41,7 +41,7 @@ from optuna.storages._heartbeat import is_heartbeat_enabled
 from benchmarks.matrix import BY_NAME, CSV_COLUMNS, BenchSetup, Caps, launch, read_run, run_dir
 from sb3_tennis.plot import read_scores
 from sb3_tennis.train import Interrupted
-from sb3_tennis.tuning import open_storage
+from sb3_tennis.tuning import open_storage, worker_name
 
 DEFAULT_STUDY = "tennis-matrix"
 POLL_SECONDS = 5.0  # how often a worker with nothing to do looks for a dead worker's run
@@ -120,10 +120,6 @@ def progress(study: optuna.Study) -> dict[str, set[tuple[str, int]]]:
     failed = by_state.get(TrialState.FAIL, set()) - done - running - waiting
     todo = set(points(study)) - done - running - waiting - failed
     return {"done": done, "failed": failed, "running": running, "waiting": waiting, "todo": todo}
-
-
-def worker_name() -> str:
-    return f"{socket.gethostname()}:{os.getpid()}"
 
 
 def _alive(pid: int) -> bool:

@@ -22,6 +22,11 @@ UPDATE_CALLBACKS = (
 )
 
 
+def callback_name(spec: str | dict) -> str:
+    """The class name of a zoo entry's ``callback:`` item (a name, or a one-key mapping to kwargs)."""
+    return spec if isinstance(spec, str) else next(iter(spec))
+
+
 class TennisScoreCallback(BaseCallback):
     """Logs the true Tennis score, which SB3's per-row ``ep_rew_mean`` is not.
 

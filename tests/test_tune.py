@@ -24,7 +24,7 @@ from rl_zoo3.exp_manager import ExperimentManager
 from stable_baselines3 import TD3
 
 from sb3_tennis import tuning, zoo
-from sb3_tennis.callbacks import ActionNoiseCallback, UpdatesPerEpisodeCallback
+from sb3_tennis.callbacks import ActionNoiseCallback, UpdatesPerEpisodeCallback, callback_name
 from sb3_tennis.config import accepted_keys, read_entry, resolve
 from sb3_tennis.score import ScoreTracker
 from sb3_tennis.train import ENV_IDS, VIEWS, algorithms, make_env
@@ -205,7 +205,7 @@ def test_every_search_space_gives_entries_that_build_a_model(algo, view, tmp_pat
         model = algo_class(hp.policy, env, device="cpu", **hp.algo_kwargs)
         assert model.gamma == pytest.approx(1 - trial.params["one_minus_gamma"])
         if view == "selfplay":  # the project's self-play callback stays in the entry
-            assert any("SelfPlayCallback" in tuning._callback_name(c) for c in entry["callback"])
+            assert any("SelfPlayCallback" in callback_name(c) for c in entry["callback"])
         if view in ("joint", "selfplay") and algo != "maddpg":  # gym views: plain rl_zoo3 reads it alike
             conf = tmp_path / f"{trial.number}.yml"
             conf.write_text(yaml.safe_dump({ENV_IDS[view]: entry}))
