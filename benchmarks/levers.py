@@ -52,6 +52,9 @@ def per_episode(updates: int, max_per_step: int = 32) -> dict[str, Any]:
     }
 
 
+EPISODE200 = [*noise(**COURSE_NOISE), per_episode(200)]  # the callbacks of course-episode200
+
+
 def course(**overrides: Any) -> dict[str, Any]:
     """A variant of the course-style baseline (``zoo_configs/ddpg.yml:course``, shared view)."""
     return {"entry": "ddpg:course", **overrides}
@@ -96,7 +99,13 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # the shipped TD3 entry of the shared view on one court: 4 updates per court step, not 0.5
     "td3-1court": {"algo": "td3", "entry": "td3:shared-8courts", "env_kwargs": {"n_courts": 1}},
     "course-episode400": course(callback=[*noise(**COURSE_NOISE), per_episode(400, max_per_step=64)]),
+    # levers of the default (course-episode200): more learning from each of its gradient steps
+    "course-episode200-tau005": course(callback=EPISODE200, tau=0.005),
+    "course-episode200-lr1e3": course(callback=EPISODE200, learning_rate=1e-3),
+    "course-episode200-b64": course(callback=EPISODE200, batch_size=64),
     "maddpg-course": {"view": "joint", "algo": "maddpg", "entry": "maddpg:course"},
+    # the seed report's configuration (independent DDPG, its hyperparameters, the course's noise)
+    "seed-report": {"view": "independent", "entry": "ddpg:seed-report"},
     "course-td3": course(algo="td3"),  # TD3's three refinements on top, then each one removed:
     "course-td3-no-smoothing": course(algo="td3", target_policy_noise=0.0),
     "course-td3-one-critic": course(

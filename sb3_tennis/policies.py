@@ -45,6 +45,16 @@ def course_init(layer: nn.Linear, output: bool = False) -> nn.Linear:
     return layer
 
 
+def foreach_optimizer(kwargs: dict[str, Any]) -> dict[str, Any]:
+    """``kwargs`` of a ``TD3Policy`` with ``optimizer_kwargs`` defaulting to ``{"foreach": True}``:
+    PyTorch's multi-tensor Adam, which it picks by itself on a GPU only. On a CPU it gives the same
+    updates as its per-tensor loop, bit for bit, in fewer operations (faster on small networks)."""
+    optimizer_kwargs = kwargs.get("optimizer_kwargs") or {}
+    if "foreach" not in optimizer_kwargs and "fused" not in optimizer_kwargs:
+        optimizer_kwargs = {**optimizer_kwargs, "foreach": True}
+    return {**kwargs, "optimizer_kwargs": optimizer_kwargs}
+
+
 def check_norm(norm: str | None) -> str | None:
     if norm not in NORMS:
         raise ValueError(f"norm={norm!r}; expected one of {list(NORMS)}")
@@ -164,7 +174,8 @@ class CoursePolicy(TD3Policy):
     :param norm: ``"batch"`` (BatchNorm, the course's Tennis agents), ``"layer"`` (LayerNorm) or
         None, after the first hidden layer of the actor and of every critic.
     :param kwargs: the other arguments of ``TD3Policy`` (``activation_fn``, ``n_critics``,
-        ``optimizer_class``, ...).
+        ``optimizer_class``, ...); ``optimizer_kwargs`` defaults to ``{"foreach": True}``
+        (:func:`foreach_optimizer`).
     """
 
     def __init__(
@@ -177,7 +188,9 @@ class CoursePolicy(TD3Policy):
         **kwargs: Any,
     ) -> None:
         self.norm = check_norm(norm)
-        super().__init__(observation_space, action_space, lr_schedule, net_arch or [128, 128], **kwargs)
+        super().__init__(
+            observation_space, action_space, lr_schedule, net_arch or [128, 128], **foreach_optimizer(kwargs)
+        )
 
     def make_actor(self, features_extractor: Any = None) -> CourseActor:
         actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)

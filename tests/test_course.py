@@ -147,6 +147,23 @@ def test_course_policy_save_load_round_trip(algo, tmp_path):
     loaded.learn(100)  # and it trains on from there
 
 
+def test_course_policy_adam_is_multi_tensor_with_the_same_updates_as_the_loop():
+    fused = DDPG("CoursePolicy", shared_env(), policy_kwargs=dict(optimizer_kwargs={"fused": True}), **TINY)
+    assert (
+        fused.policy.actor.optimizer.defaults["fused"]
+        and not fused.policy.actor.optimizer.defaults["foreach"]
+    )
+    models = {}
+    for name, kwargs in (("default", None), ("loop", {"foreach": False})):
+        models[name] = DDPG("CoursePolicy", shared_env(), policy_kwargs=dict(optimizer_kwargs=kwargs), **TINY)
+        models[name].learn(300)  # each seeded at its creation, then trained
+    for name, foreach in (("default", True), ("loop", False)):
+        for net in (models[name].policy.actor, models[name].policy.critic):
+            assert net.optimizer.defaults["foreach"] is foreach
+    a, b = models["default"].policy.state_dict(), models["loop"].policy.state_dict()
+    assert models["default"]._n_updates > 0 and all(th.equal(a[k], b[k]) for k in a)  # bit for bit
+
+
 def test_course_entry_trains_through_the_project_loader():
     entry = read_entry(zoo_config_path("ddpg"), "course")[1]
     hp = resolve(entry, algorithms()["ddpg"])

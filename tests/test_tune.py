@@ -37,6 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PG_URL = os.environ.get("TUNE_TEST_POSTGRES", "postgresql://postgres@127.0.0.1:5432/test")
 BUDGET = 300  # timesteps per trial
 FAST = ["--n-timesteps", str(BUDGET), "--no-progress-bar"]
+ONE_SEED = ["--seeds-per-trial", "1"]  # where the test is not about the mean over a trial's seeds
 
 
 def cost_from_scores(csv_path, budget_court_steps):
@@ -277,7 +278,7 @@ def test_a_diverging_run_is_a_pruned_trial_and_the_study_goes_on(tmp_path, monke
         return params
 
     monkeypatch.setitem(tuning.SAMPLE_PARAMS, "td3", sample_or_explode)
-    summary = tuning.main(["--n-trials", "2", "--pruner", "none", *FAST])
+    summary = tuning.main(["--n-trials", "2", "--pruner", "none", *FAST, *ONE_SEED])
     study = load(tmp_path, summary)
     assert [t.state for t in study.trials] == [TrialState.PRUNED, TrialState.COMPLETE]
     assert study.trials[0].user_attrs["pruned"].startswith("diverged: non-finite")
@@ -326,7 +327,8 @@ def pg_study():
 
 def worker(name, tmp_path, n_trials, *extra):
     cmd = [sys.executable, str(ROOT / "tune.py"), "--storage", PG_URL, "--study-name", name]
-    cmd += ["--n-trials", str(n_trials), "--pruner", "none", "--out", str(tmp_path / "study"), *FAST, *extra]
+    cmd += ["--n-trials", str(n_trials), "--pruner", "none", "--out", str(tmp_path / "study")]
+    cmd += [*FAST, *ONE_SEED, *extra]
     return subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 

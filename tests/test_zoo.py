@@ -24,7 +24,8 @@ BUILTIN_ALGOS = set(rl_zoo3.utils.ALGOS)  # rl_zoo3's own, before any registrati
 VIEW_OF = {env_id: view for view, env_id in ENV_IDS.items()}
 GYM_VIEWS = (ENV_IDS["joint"], ENV_IDS["selfplay"])  # registered by sb3_tennis: plain rl_zoo3 runs them
 NAMED_ENTRY_ENV = ENV_IDS["joint"]  # where an entry keyed by name (seed-report, ...) is run
-OVERRIDES = {"learning_starts": 50, "batch_size": 32, "buffer_size": 2000}
+# Updates start late: an entry's UpdatesPerEpisodeCallback gives up to 32 gradient steps per step
+OVERRIDES = {"learning_starts": 250, "batch_size": 32, "buffer_size": 2000}
 PARAMS = ["-params", *(f"{k}:{v}" for k, v in OVERRIDES.items())]
 FAST = ["--seed", "0", "--num-threads", "1", "--verbose", "0"]
 
@@ -76,11 +77,11 @@ def saved_run(log_dir, algo, env_id):
     return log_dir / algo / f"{name}_1", name
 
 
-def check_model(path, algo, env_id, entry, timesteps=300):
+def check_model(path, algo, env_id, entry, timesteps=300, overrides=OVERRIDES):
     """The saved model loads, has the entry's hyperparameters and acts with the view's shapes."""
     model = algorithms()[algo].load(path, device="cpu")
     assert model.num_timesteps >= timesteps and model._n_updates > 0  # it trained
-    expected = {**entry, **OVERRIDES}
+    expected = {**entry, **overrides}
     schedules = ("UpdatesPerEpisodeCallback", "GradientStepsCallback")  # they set gradient_steps
     scheduled = any(name.endswith(schedules) for c in entry.get("callback") or [] for name in c)
     for key, value in expected.items():
@@ -110,11 +111,12 @@ def test_every_entry_trains_saves_and_replays_through_rl_zoo3(tmp_path, monkeypa
         ):
             zoo.main(["train", "--algo", algo, "--env", env_id, "-f", str(tmp_path)])
         config = tmp_path / "tiny.yml"
-        config.write_text(yaml.safe_dump({name: {**entry, **OVERRIDES}}))
-        setup = Setup("independent", algo, config=f"{config}:{name}", total_timesteps=300, phase_steps=100)
+        overrides = {**OVERRIDES, "learning_starts": 120}  # each learner plays one phase of 150
+        config.write_text(yaml.safe_dump({name: {**entry, **overrides}}))
+        setup = Setup("independent", algo, config=f"{config}:{name}", total_timesteps=300, phase_steps=150)
         train(setup, tmp_path / "run", progress_bar=False, verbose=0)
         for side in ("player_0", "player_1"):
-            check_model(tmp_path / "run" / f"model_{side}.zip", algo, env_id, entry, timesteps=100)
+            check_model(tmp_path / "run" / f"model_{side}.zip", algo, env_id, entry, 100, overrides)
         return
 
     argv = ["--algo", algo, "--env", env_id, "--conf-file", conf_of(algo, name), "-n", "300", *PARAMS]

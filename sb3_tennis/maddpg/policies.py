@@ -24,7 +24,7 @@ from stable_baselines3.td3.policies import TD3Policy
 from torch import nn
 from torch.nn import functional as F
 
-from sb3_tennis.policies import OUTPUT_INIT, check_arch, check_norm
+from sb3_tennis.policies import OUTPUT_INIT, check_arch, check_norm, foreach_optimizer
 
 AgentSplit = dict[str, list[list[int]]]  # {"observations": [[start, stop], ...], "actions": [...]}
 
@@ -318,6 +318,8 @@ class MADDPGPolicy(TD3Policy):
         course's initialisation, and critics that take the joint action at their second layer
         (they then need at least two hidden layers). ``course=True, norm="batch"`` is the course's
         Tennis agent.
+    :param kwargs: the other arguments of ``TD3Policy``; ``optimizer_kwargs`` defaults to
+        ``{"foreach": True}`` (:func:`sb3_tennis.policies.foreach_optimizer`).
     """
 
     def __init__(
@@ -349,7 +351,7 @@ class MADDPGPolicy(TD3Policy):
             net_arch or [256, 256],
             activation_fn,
             n_critics=n_critics,
-            **kwargs,
+            **foreach_optimizer(kwargs),
         )
 
     def make_actor(self, features_extractor: Any = None) -> DecentralizedActor:
