@@ -20,8 +20,9 @@ worker resumes the run from its checkpoint where the run folder is on its machin
 of a dead worker process on the same machine is failed and queued again the same way. A worker
 stopped by SIGINT or SIGTERM checkpoints its run, queues it again and exits (130 or 143).
 
-The study records the grid, caps and after-solve episodes it was created with; a worker started
-with other ones is refused, naming them.
+The study records the grid, caps and after-solve episodes it was created with, and each setup's
+``zoo_configs/`` entry; a worker started with other ones, or after an entry changed, is refused,
+naming what differs.
 """
 
 from __future__ import annotations
@@ -76,6 +77,7 @@ def open_matrix(
     """Create or load the matrix study; refuse one created with another grid, caps or mode."""
     space = grid(setups, seeds)
     settings = {"grid": space, **caps.record(), "after_solve": after_solve, "smoke": smoke}
+    settings["entries"] = {s.name: s.entry() for s in setups}  # what zoo_configs/ gives each setup
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         study = optuna.create_study(
@@ -89,11 +91,27 @@ def open_matrix(
     if recorded is None:
         study.set_user_attr("matrix", settings)
     elif recorded != settings:
-        diff = {k: (recorded.get(k), v) for k, v in settings.items() if recorded.get(k) != v}
-        shown = ", ".join(f"{k}: the study has {a!r}, this worker {b!r}" for k, (a, b) in diff.items())
+        shown = "; ".join(
+            entry_changes(recorded.get(k) or {}, v) if k == "entries"
+            else f"{k}: the study has {recorded.get(k)!r}, this worker {v!r}"
+            for k, v in settings.items() if recorded.get(k) != v
+        )  # fmt: skip
         raise ValueError(f"study {study_name!r} was created with other settings ({shown}): "
                          "start this worker with the study's, or use another --study-name")  # fmt: skip
     return study
+
+
+def entry_changes(recorded: dict[str, dict[str, Any]], current: dict[str, dict[str, Any]]) -> str:
+    """The setups whose zoo_configs/ entry differs from the study's, with the keys that differ."""
+    changes = []
+    for name, entry in current.items():
+        old = recorded.get(name)
+        if old is None:
+            changes.append(f"{name}: no entry in the study")
+        elif old != entry:
+            keys = sorted(k for k in {*old, *entry} if old.get(k) != entry.get(k))
+            changes.append(f"{name}: {', '.join(f'{k} {old.get(k)!r} -> {entry.get(k)!r}' for k in keys)}")
+    return "zoo_configs/ entries changed since the study began (" + "; ".join(changes) + ")"
 
 
 def points(study: optuna.Study) -> list[tuple[str, int]]:

@@ -16,7 +16,7 @@ import pytest
 
 from benchmarks import compare_setups as cs
 from benchmarks import matrix_study as ms
-from benchmarks.matrix import BY_NAME, Caps, collect
+from benchmarks.matrix import BY_NAME, BenchSetup, Caps, collect
 from sb3_tennis import tuning
 from tests.conftest import service_missing
 
@@ -62,6 +62,22 @@ def test_a_worker_with_other_settings_is_refused_naming_them(tmp_path):
     ):
         journal_matrix(tmp_path, seeds=(0,))
     journal_matrix(tmp_path)  # the same settings: the same study
+
+
+def test_a_worker_is_refused_once_a_setups_zoo_entry_changed(tmp_path, monkeypatch):
+    journal_matrix(tmp_path)
+    entry = BenchSetup.entry
+    tau = entry(BY_NAME["shared-ddpg"])["tau"]
+
+    def edited(setup):  # zoo_configs/ddpg.yml's shared entry, edited after the study began
+        return {**entry(setup), "tau": 2 * tau} if setup.name == "shared-ddpg" else entry(setup)
+
+    monkeypatch.setattr(BenchSetup, "entry", edited)
+    changed = re.escape(f"entries changed since the study began (shared-ddpg: tau {tau!r} -> {2 * tau!r})")
+    with pytest.raises(ValueError, match=changed):
+        journal_matrix(tmp_path)
+    monkeypatch.undo()
+    journal_matrix(tmp_path)  # the entries as they were: the same study
 
 
 def test_a_dead_local_workers_run_is_failed_and_queued_again_on_a_journal(tmp_path):
