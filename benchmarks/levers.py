@@ -221,7 +221,9 @@ def table(rows: list[dict[str, str]]) -> str:
         def median(key: str, runs=runs, solved=solved) -> float | None:
             return _median_with_unsolved([float(r[key]) if ok else None for r, ok in zip(runs, solved)])
 
-        changes = {k: describe(v) for k, v in VARIANTS.get(name, {}).items() if k != "entry"}
+        changes = {  # the course-style baseline's entry goes without saying
+            k: describe(v) for k, v in VARIANTS.get(name, {}).items() if (k, v) != ("entry", "ddpg:course")
+        }
         wall = median("wall_clock")
         cells = [
             name,

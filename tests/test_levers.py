@@ -82,3 +82,6 @@ def test_the_table_names_a_callback_lever_by_its_class_and_arguments():
     line = levers.table([row]).splitlines()[2]
     lever = "callback: UpdatesPerEpisodeCallback(updates=200, max_per_step=32)"
     assert line.startswith(f"| course-episode200 | {lever} | 1/1 | 274 |")
+    row = {**row, "variant": "seed-report", "solved_at": ""}  # another entry than the baseline's: named
+    line = levers.table([row]).splitlines()[2]
+    assert line.startswith("| seed-report | view: independent, entry: ddpg:seed-report | 0/1 | unsolved |")

@@ -6,8 +6,9 @@
 # has SB3's dt = 0.01, which barely explores here).
 
 # The default of `make train` and of `python -m sb3_tennis.train`: the course's agent (the entry
-# `course` below) with a budget of 200 gradient steps per episode in place of 4 per court step.
-# Measured by `python benchmarks/levers.py course-episode200 --seed S` (docs/benchmark.md).
+# `course` below) with a budget of 200 gradient steps per episode in place of 4 per court step,
+# and target networks that follow 5 times faster (tau 5e-3 in place of 1e-3).
+# Measured by `python benchmarks/levers.py course-episode200-tau005 --seed S` (docs/learning.md).
 sb3_tennis/TennisShared-v0:
   n_timesteps: !!float 2e6
   env_kwargs: {n_courts: 1}
@@ -16,7 +17,7 @@ sb3_tennis/TennisShared-v0:
   learning_rate: !!float 2e-4
   buffer_size: 100000
   batch_size: 128
-  tau: 0.001
+  tau: 0.005
   gamma: 0.99
   train_freq: 1
   gradient_steps: 4
@@ -26,7 +27,7 @@ sb3_tennis/TennisShared-v0:
     - sb3_tennis.callbacks.UpdatesPerEpisodeCallback: {updates: 200, max_per_step: 32}
 
 # The other views with the default's recipe (the course's networks, noise and hyperparameters,
-# one court, 200 gradient steps per episode). Measured by benchmarks/compare_setups.py
+# one court, 200 gradient steps per episode, tau 5e-3). Measured by benchmarks/compare_setups.py
 # (docs/benchmark.md).
 sb3_tennis/TennisSelfPlay-v0:
   n_timesteps: !!float 2e6
@@ -36,7 +37,7 @@ sb3_tennis/TennisSelfPlay-v0:
   learning_rate: !!float 2e-4
   buffer_size: 100000
   batch_size: 128
-  tau: 0.001
+  tau: 0.005
   gamma: 0.99
   train_freq: 1
   gradient_steps: 4
@@ -54,7 +55,7 @@ sb3_tennis/TennisIndependent-v0:
   learning_rate: !!float 2e-4
   buffer_size: 100000
   batch_size: 128
-  tau: 0.001
+  tau: 0.005
   gamma: 0.99
   train_freq: 1
   gradient_steps: 4
@@ -71,7 +72,7 @@ sb3_tennis/TennisJoint-v0:
   learning_rate: !!float 2e-4
   buffer_size: 100000
   batch_size: 128
-  tau: 0.001
+  tau: 0.005
   gamma: 0.99
   train_freq: 1
   gradient_steps: 4

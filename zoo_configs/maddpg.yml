@@ -7,7 +7,7 @@
 # The default's recipe made multi-agent: the networks of the course's DDPG agents (128-128,
 # BatchNorm after the first hidden layer, the course's init) as decentralised actors, one shared by
 # both rackets, and one centralised critic per agent that takes the joint observation first and the
-# joint action at its second layer; one court, Adam 2e-4, batch 128, buffer 1e5, tau 1e-3, the
+# joint action at its second layer; one court, Adam 2e-4, batch 128, buffer 1e5, tau 5e-3, the
 # course's noise (uniform increments) with sigma 0.1, theta 0.15, 200 gradient steps per episode.
 # Measured by benchmarks/compare_setups.py (docs/benchmark.md).
 sb3_tennis/TennisJoint-v0:
@@ -17,7 +17,7 @@ sb3_tennis/TennisJoint-v0:
   learning_rate: !!float 2e-4
   buffer_size: 100000
   batch_size: 128
-  tau: 0.001
+  tau: 0.005
   gamma: 0.99
   train_freq: 1
   gradient_steps: 4
@@ -36,7 +36,7 @@ matd3:
   learning_rate: !!float 2e-4
   buffer_size: 100000
   batch_size: 128
-  tau: 0.001
+  tau: 0.005
   gamma: 0.99
   train_freq: 1
   gradient_steps: 4

@@ -6,7 +6,7 @@
 # has SB3's dt = 0.01, which barely explores here).
 
 # The default's recipe (zoo_configs/ddpg.yml's shared entry: the course's agent with 200 gradient
-# steps per episode) trained by TD3: twin critics, target smoothing and a delayed actor on top. The
+# steps per episode and tau 5e-3) trained by TD3: twin critics, target smoothing and a delayed actor on top. The
 # course's agent under TD3 (4 per court step) is the lever course-td3 (docs/learning.md); this
 # entry is measured by benchmarks/compare_setups.py (docs/benchmark.md).
 sb3_tennis/TennisShared-v0:
@@ -17,7 +17,7 @@ sb3_tennis/TennisShared-v0:
   learning_rate: !!float 2e-4
   buffer_size: 100000
   batch_size: 128
-  tau: 0.001
+  tau: 0.005
   gamma: 0.99
   train_freq: 1
   gradient_steps: 4
@@ -27,7 +27,7 @@ sb3_tennis/TennisShared-v0:
     - sb3_tennis.callbacks.UpdatesPerEpisodeCallback: {updates: 200, max_per_step: 32}
 
 # The other views with the default's recipe (the course's networks, noise and hyperparameters,
-# one court, 200 gradient steps per episode). Measured by benchmarks/compare_setups.py
+# one court, 200 gradient steps per episode, tau 5e-3). Measured by benchmarks/compare_setups.py
 # (docs/benchmark.md).
 sb3_tennis/TennisSelfPlay-v0:
   n_timesteps: !!float 2e6
@@ -37,7 +37,7 @@ sb3_tennis/TennisSelfPlay-v0:
   learning_rate: !!float 2e-4
   buffer_size: 100000
   batch_size: 128
-  tau: 0.001
+  tau: 0.005
   gamma: 0.99
   train_freq: 1
   gradient_steps: 4
@@ -55,7 +55,7 @@ sb3_tennis/TennisIndependent-v0:
   learning_rate: !!float 2e-4
   buffer_size: 100000
   batch_size: 128
-  tau: 0.001
+  tau: 0.005
   gamma: 0.99
   train_freq: 1
   gradient_steps: 4
@@ -72,7 +72,7 @@ sb3_tennis/TennisJoint-v0:
   learning_rate: !!float 2e-4
   buffer_size: 100000
   batch_size: 128
-  tau: 0.001
+  tau: 0.005
   gamma: 0.99
   train_freq: 1
   gradient_steps: 4
