@@ -18,7 +18,7 @@ import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_tennis import views
-from sb3_tennis.callbacks import UPDATE_CALLBACKS, callback_name
+from sb3_tennis.callbacks import UPDATE_CALLBACKS, callback_items, callback_name
 from sb3_tennis.core import N_COURTS, CourtSettings
 from sb3_tennis.plot import read_scores
 from sb3_tennis.run import Run, atomic_write
@@ -190,8 +190,7 @@ def find_score_callback(callback: Any) -> Any:
 
 def callback_list(spec: Any) -> list[Any]:
     """A zoo entry's ``callback:`` as a list, without the after-solve stop."""
-    items = [] if spec is None else spec if isinstance(spec, list) else [spec]
-    return [c for c in items if not (c == STOP_CALLBACK or (isinstance(c, dict) and STOP_CALLBACK in c))]
+    return [c for c in callback_items(spec) if callback_name(c) != STOP_CALLBACK]
 
 
 # --- reading a run folder -------------------------------------------------------------------------

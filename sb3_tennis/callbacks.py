@@ -7,6 +7,7 @@ import os
 import time
 from collections import deque
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
@@ -25,6 +26,11 @@ UPDATE_CALLBACKS = (
 def callback_name(spec: str | dict) -> str:
     """The class name of a zoo entry's ``callback:`` item (a name, or a one-key mapping to kwargs)."""
     return spec if isinstance(spec, str) else next(iter(spec))
+
+
+def callback_items(spec: Any) -> list[Any]:
+    """A zoo entry's ``callback:`` (None, one item or a list of them) as a new list of items."""
+    return [] if spec is None else list(spec) if isinstance(spec, list) else [spec]
 
 
 class TennisScoreCallback(BaseCallback):

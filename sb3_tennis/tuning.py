@@ -57,7 +57,7 @@ import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_tennis import views
-from sb3_tennis.callbacks import UPDATE_CALLBACKS, callback_name
+from sb3_tennis.callbacks import UPDATE_CALLBACKS, callback_items, callback_name
 from sb3_tennis.run import Run
 from sb3_tennis.score import SOLVED_MEAN, ScoreTracker
 from sb3_tennis.train import ENV_IDS, OBS, VIEWS, Setup, algorithms, stop_signals, zoo_config_path
@@ -191,16 +191,12 @@ def build_entry(view: str, algo: str, params: dict[str, Any]) -> dict[str, Any]:
         entry["env_kwargs"] = {**(entry.get("env_kwargs") or {}), **params.pop("env_kwargs")}
     if "callback" in params:
         dropped = (NOISE_CALLBACK, *UPDATE_CALLBACKS)
-        kept = [c for c in _as_list(entry.get("callback")) if callback_name(c) not in dropped]
+        kept = [c for c in callback_items(entry.get("callback")) if callback_name(c) not in dropped]
         entry["callback"] = params.pop("callback") + kept
     entry.update(params)
     if isinstance(entry.get("n_timesteps"), float) and entry["n_timesteps"].is_integer():
         entry["n_timesteps"] = int(entry["n_timesteps"])  # YAML's !!float 2e6
     return entry
-
-
-def _as_list(spec: Any) -> list[Any]:
-    return [] if spec is None else list(spec) if isinstance(spec, list) else [spec]
 
 
 # --- the objective, measured while training -----------------------------------------------------
