@@ -659,7 +659,12 @@ def write_plots(study: optuna.Study, folder: Path) -> list[str]:
 def write_summary(study: optuna.Study, setup: StudySetup, folder: Path) -> Path:
     """``trials.md``: the study's trials as a table, best first (value, solved seeds, court steps
     and wall-clock of each seed, parameters)."""
-    trials = [t for t in study.get_trials(deepcopy=False) if t.state != optuna.trial.TrialState.WAITING]
+    every = study.get_trials(deepcopy=False)
+    trials = [t for t in every if t.state != optuna.trial.TrialState.WAITING]
+    # a trial retried (storages.retry_trial) -> the number of its copy: the last of the copy's history
+    copies = {
+        t.system_attrs["retry_history"][-1]: t.number for t in every if t.system_attrs.get("retry_history")
+    }
     done = sorted((t for t in trials if t.state == optuna.trial.TrialState.COMPLETE), key=lambda t: t.value)
     rest = [t for t in trials if t.state != optuna.trial.TrialState.COMPLETE]
     lines = [
@@ -684,14 +689,15 @@ def write_summary(study: optuna.Study, setup: StudySetup, folder: Path) -> Path:
         minutes = sum(r["wall_clock"] for r in runs) / 60
         value = f"{t.value:,.0f}" if t.value is not None else "-"
         name = f"{t.number} (the zoo entry)" if t.user_attrs.get("baseline") else str(t.number)
-        solved = f"{sum(bool(r['solved_at']) for r in runs)}/{len(runs)}"
+        solved = f"{sum(bool(r['solved_at']) for r in runs)}/{len(runs)}" if runs else "-"
+        state = t.state.name + (f", retried as trial {copies[t.number]}" if t.number in copies else "")
         cells = [
             name,
-            t.state.name,
+            state,
             value,
             solved,
             steps or "-",
-            f"{minutes:.1f} min",
+            f"{minutes:.1f} min" if runs else "-",
             format_params(t.params),
         ]
         lines.append("| " + " | ".join(cells) + " |\n")

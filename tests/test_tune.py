@@ -612,6 +612,10 @@ def test_a_trial_cut_short_by_an_interrupt_is_queued_again_and_runs_first(tmp_pa
     assert retry.params == cut[2].params != {} and retry.value == cut[2].params["learning_rate"]
     assert retry.system_attrs["failed_trial"] == 2 and cut[1].params == cut[0].params
     assert "trial 3 COMPLETE (retry of trial 2)" in capsys.readouterr().out
+    table = (tmp_path / summary["table"]).read_text()  # trials.md names each cut trial's copy
+    assert "| 0 | FAIL, retried as trial 1 | - | - | - | - |" in table
+    assert "| 1 | FAIL | - | - | - | - |" in table  # past --max-retry: no copy
+    assert "| 2 | FAIL, retried as trial 3 | - | - | - | - |" in table
 
 
 def test_a_journal_trial_whose_worker_was_killed_is_failed_and_redone(tmp_path, monkeypatch, capsys):

@@ -1,0 +1,21 @@
+# tune.py trial 3. Train: python -m sb3_tennis.train --view shared --algo ddpg --obs local --config docs/tuning/shared-ddpg-entry/trials/3.yml
+sb3_tennis/TennisShared-v0:
+  n_timesteps: 2000000
+  env_kwargs:
+    n_courts: 1
+  policy: CoursePolicy
+  policy_kwargs: dict(net_arch=[128, 128], norm=None)
+  learning_rate: 0.0019073993353443855
+  buffer_size: 100000
+  batch_size: 128
+  tau: 0.0013921724442744008
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 4
+  learning_starts: 64
+  callback:
+  - sb3_tennis.callbacks.ActionNoiseCallback:
+      noise_type: course-ou
+      sigma: 0.17308685708485178
+      theta: 0.15
+  n_steps: 3
