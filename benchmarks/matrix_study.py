@@ -10,15 +10,19 @@ trial (user attributes ``row`` and ``scores``), so ``--report`` builds the table
 storage alone, wherever the run folders are. The trial's value is the court steps to solve (the
 court steps played, for a run that did not solve within its caps; ``row["solved"]`` tells which).
 
-The grid is ordered seed by seed (trial *n* takes point *n* while the grid lasts), so a matrix cut
-short holds whole seeds. A worker stops when every point has a finished trial. While only runs of
-other workers are left it waits for them: on a database storage (RDB: PostgreSQL, MySQL, SQLite) a
+The grid is ordered seed by seed. A worker runs the study's oldest queued trial (a stopped or
+failed run's copy) and otherwise queues the grid's first point without a trial and runs that, so a
+matrix cut short holds whole seeds. Two workers that queue the same point at the same moment both
+run it (Optuna's ``enqueue_trial(skip_if_exists=True)`` is not atomic); the report keeps the last.
+A worker stops when every point has a finished trial. While only runs of other workers are left it
+waits for them: on a database storage (RDB: PostgreSQL, MySQL, SQLite) a
 worker that stops sending heartbeats for ``grace_period`` seconds has its trial marked FAIL, and
 a copy of it is queued (``sb3_tennis.storages.retry_trial``) for the next free worker; that
 worker resumes the run from its checkpoint where the run folder is on its machine (a shared
 ``--out``), and starts it again elsewhere. A journal file has no heartbeats: there, a RUNNING trial
 of a dead worker process on the same machine is failed and queued again the same way. A worker
-stopped by SIGINT or SIGTERM checkpoints its run, queues it again and exits (130 or 143).
+stopped by SIGINT or SIGTERM checkpoints its run, queues it again and exits (130 or 143), at any
+moment: while it trains, loads a checkpoint or waits.
 
 The study records the grid, caps and after-solve episodes it was created with, and each setup's
 ``zoo_configs/`` entry; a worker started with other ones, or after an entry changed, is refused,
@@ -39,7 +43,7 @@ import optuna
 from benchmarks.matrix import BY_NAME, CSV_COLUMNS, BenchSetup, Caps, launch, read_run, run_dir
 from sb3_tennis.plot import read_scores
 from sb3_tennis.storages import fail_dead_workers, heartbeat_enabled, worker_name
-from sb3_tennis.train import Interrupted
+from sb3_tennis.train import Interrupted, stop_signals
 
 DEFAULT_STUDY = "tennis-matrix"
 POLL_SECONDS = 5.0  # how often a worker with nothing to do looks for a dead worker's run
@@ -48,7 +52,9 @@ TrialState = optuna.trial.TrialState
 
 class OrderedGridSampler(optuna.samplers.GridSampler):
     """Optuna's ``GridSampler`` with its points in the grid's own order (the parameters by sorted
-    name: seed, then setup) rather than shuffled: trial *n* runs point *n* while the grid lasts."""
+    name: seed, then setup) rather than shuffled: used alone (``study.optimize``), trial *n* runs
+    point *n* while the grid lasts. :func:`work` queues each point itself, in this order, so that a
+    queued copy of a stopped run, which takes a trial number, does not push a point to the end."""
 
     def __init__(self, search_space: dict[str, list[Any]]) -> None:
         super().__init__(search_space, seed=0)
@@ -140,13 +146,13 @@ def run_point(
     trial: optuna.Trial, out: Path, caps: Caps, after_solve: int, smoke: bool, log: Callable[[str], Any]
 ) -> float:
     """The objective: train (or resume) the trial's run; record its row and scores with the trial."""
+    trial.set_user_attr("worker", worker_name())  # first: a worker killed from here on is found dead
     space = trial.study.user_attrs["matrix"]["grid"]
     name = trial.suggest_categorical("setup", space["setup"])
     seed = int(trial.suggest_categorical("seed", space["seed"]))
-    trial.set_user_attr("worker", worker_name())
     try:
         launch(BY_NAME[name], seed, out, caps, after_solve, smoke, verbose=0, log=log, wait=True)
-    except Interrupted:  # SIGINT/SIGTERM: the run is checkpointed; queue it again, then stop the worker
+    except KeyboardInterrupt:  # SIGINT/SIGTERM: the run stays at its last checkpoint; queue it again
         trial.study.enqueue_trial(
             {"setup": name, "seed": seed}, user_attrs={"interrupted_trial": trial.number}
         )
@@ -171,27 +177,39 @@ def work(
     log: Callable[[str], Any] = print,
     poll: float = POLL_SECONDS,
 ) -> int:
-    """Run the grid's points until every one has a finished trial; the number this worker ran."""
+    """Run the grid's points until every one has a finished trial; the number this worker ran.
+    Raises :class:`~sb3_tennis.train.Interrupted` on SIGINT or SIGTERM, its run queued again."""
     heartbeat = heartbeat_enabled(storage)
     if heartbeat:  # look for a stale heartbeat as often as one is due
         poll = min(poll, float(storage.get_heartbeat_interval() or poll))
-    ran = 0
+    ran, waiting_for = 0, None
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    while True:
-        if heartbeat:
-            optuna.storages.fail_stale_trials(study)
-        else:
-            fail_dead_workers(study, storage)
-        state = progress(study)
-        if state["todo"] or state["waiting"]:
-            study.optimize(lambda t: run_point(t, out, caps, after_solve, smoke, log), n_trials=1)
-            ran += 1
-        elif state["running"]:
-            time.sleep(poll)  # other workers' runs: wait, to take over one whose worker dies
-        else:
-            left = f"; {len(state['failed'])} failed: {sorted(state['failed'])}" if state["failed"] else ""
-            log(f"matrix {study.study_name!r}: {len(state['done'])} of {len(points(study))} runs done{left}")
-            return ran
+    with stop_signals() as stop:  # a signal outside training too (loading, waiting) stops the worker
+        while stop.signum is None:
+            if heartbeat:
+                optuna.storages.fail_stale_trials(study)
+            else:
+                fail_dead_workers(study, storage)
+            state = progress(study)
+            if state["todo"] or state["waiting"]:
+                if not state["waiting"]:  # the grid's next point, in its order
+                    name, seed = next(p for p in points(study) if p in state["todo"])
+                    study.enqueue_trial({"setup": name, "seed": seed}, skip_if_exists=True)
+                study.optimize(lambda t: run_point(t, out, caps, after_solve, smoke, log), n_trials=1)
+                ran, waiting_for = ran + 1, None
+            elif state["running"]:
+                if waiting_for != state["running"]:
+                    waiting_for = state["running"]
+                    log(f"matrix {study.study_name!r}: waiting for other workers' runs {sorted(waiting_for)}")
+                time.sleep(poll)  # other workers' runs: wait, to take over one whose worker dies
+            else:
+                left = (
+                    f"; {len(state['failed'])} failed: {sorted(state['failed'])}" if state["failed"] else ""
+                )
+                done = f"{len(state['done'])} of {len(points(study))} runs done"
+                log(f"matrix {study.study_name!r}: {done}{left}")
+                return ran
+        raise Interrupted(stop.signum)
 
 
 def rows(study: optuna.Study) -> list[dict[str, Any]]:

@@ -139,9 +139,13 @@ def fail_dead_workers(
 ) -> dict[int, bool]:
     """A storage without heartbeats (a journal file): the RUNNING trials of worker processes of this
     machine that are gone (``user_attrs["worker"]``, ``host:pid``) become FAIL and are queued again
-    with :func:`retry_trial`. The trials failed, by number: whether each was queued again."""
+    with :func:`retry_trial`. The trials failed, by number: whether each was queued again. Called
+    while this process runs no trial: a RUNNING trial that names this process's own pid is then a
+    dead process's, whose pid was given again (a restarted container)."""
 
     def alive(pid: int) -> bool:
+        if pid == os.getpid():
+            return False
         try:
             os.kill(pid, 0)
         except ProcessLookupError:

@@ -68,7 +68,16 @@ from sb3_tennis.storages import (
     storage_file,
     worker_name,
 )
-from sb3_tennis.train import ENV_IDS, OBS, VIEWS, Setup, algorithms, stop_signals, zoo_config_path
+from sb3_tennis.train import (
+    ENV_IDS,
+    OBS,
+    VIEWS,
+    Interrupted,
+    Setup,
+    algorithms,
+    stop_signals,
+    zoo_config_path,
+)
 
 OBJECTIVE = "court-steps-to-solve-v1"  # stored with the study: the objective's definition, versioned
 SEEDS_PER_TRIAL = 2
@@ -206,8 +215,10 @@ def _entry_callback(entry: dict[str, Any], name: str) -> tuple[str, dict[str, An
     """The first item of the entry's ``callback:`` list that names ``name``: (as written, kwargs)."""
     for item in callback_items(entry.get("callback")):
         if callback_name(item) == name:
+            if isinstance(item, str):  # a class name alone: its defaults
+                return item, {}
             ((written, kwargs),) = item.items()
-            return written, kwargs
+            return written, dict(kwargs or {})
     return None
 
 
@@ -222,13 +233,19 @@ def entry_values(entry: dict[str, Any], algo: str) -> dict[str, Any]:
     noise = _entry_callback(entry, NOISE_CALLBACK)
     if noise is None:
         raise TuneError(f"--space entry: the entry has no {NOISE_CALLBACK} (its sigma is searched)")
+    for other in UPDATE_CALLBACKS[1:]:
+        if _entry_callback(entry, other) is not None:
+            raise TuneError(
+                f"--space entry: the entry's {other} is not in the space, which searches the "
+                f"updates of {UPDATE_CALLBACKS[0]} (0: none)"
+            )
     updates = _entry_callback(entry, UPDATE_CALLBACKS[0])
     values: dict[str, Any] = {
         "learning_rate": default("learning_rate"),
         "tau": default("tau"),
         "noise_sigma": noise[1].get("sigma"),
         "batch_size": default("batch_size"),
-        "updates_per_episode": updates[1]["updates"] if updates else 0,
+        "updates_per_episode": updates[1].get("updates") if updates else 0,
     }
     if "norm" in (policy_kwargs := _entry_policy_kwargs(entry)):
         values["norm"] = policy_kwargs["norm"]
@@ -264,8 +281,11 @@ def sample_entry_params(trial: optuna.Trial, entry: dict[str, Any], algo: str) -
     updates = trial.suggest_categorical("updates_per_episode", space["updates_per_episode"])
     name, kwargs = _entry_callback(entry, NOISE_CALLBACK) or (NOISE_CALLBACK, {})  # entry_values checked it
     params["callback"] = [{name: {**kwargs, "sigma": sigma}}]
-    if updates:
-        params["callback"].append(per_episode_callback(updates))
+    if updates:  # the entry's own UpdatesPerEpisodeCallback (its max_per_step...), else a new one
+        mine = _entry_callback(entry, UPDATE_CALLBACKS[0])
+        params["callback"].append(
+            {mine[0]: {**mine[1], "updates": updates}} if mine else per_episode_callback(updates)
+        )
     if "norm" in own:
         policy_kwargs = {
             **_entry_policy_kwargs(entry),
@@ -398,10 +418,9 @@ class StudySetup:
 
 def run_trial(trial: optuna.Trial, setup: StudySetup, seed: int, folder: Path) -> float:
     """Train the trial's entry through the training command; the objective's value."""
-
+    trial.set_user_attr("worker", worker_name())  # first: a worker killed from here on is found dead
     entry = build_entry(setup.view, setup.algo, sample_params(trial, setup))
     trial.set_user_attr("entry", entry)
-    trial.set_user_attr("worker", worker_name())
     trials = folder / "trials"
     trials.mkdir(parents=True, exist_ok=True)
     config = trials / f"{trial.number}.yml"
@@ -910,9 +929,15 @@ def tune(argv: list[str] | None = None) -> dict[str, Any]:
                 if stop.signum is not None:
                     study.stop()
 
+            def objective(trial: optuna.Trial) -> float:
+                started.append(trial.number)
+                if stop.signum is not None:  # the signal came between two trials: train nothing
+                    raise Interrupted(stop.signum)
+                return run_trial(trial, setup, args.seed, folder)
+
             try:
                 study.optimize(
-                    lambda trial: started.append(trial.number) or run_trial(trial, setup, args.seed, folder),
+                    objective,
                     n_trials=args.n_trials,
                     callbacks=[after_trial, stop_if_asked],
                     catch=(Exception,),  # a trial that errors is FAIL; the study goes on
@@ -922,7 +947,10 @@ def tune(argv: list[str] | None = None) -> dict[str, Any]:
             except KeyboardInterrupt as e:  # the training of a trial stopped by the signal
                 stop.signum = getattr(e, "signum", signal.SIGINT)
                 cut = study.get_trials(deepcopy=False)[started[-1]] if started else None
-                if cut is not None and cut.state == optuna.trial.TrialState.FAIL:
+                sampled = cut is not None and (cut.params or "fixed_params" in cut.system_attrs)
+                if (
+                    sampled and cut.state == optuna.trial.TrialState.FAIL
+                ):  # (a fresh one with nothing in it: not)
                     queued = retry_trial(study, cut, args.max_retry)
                     print(
                         f"trial {cut.number} was cut short (FAIL)"

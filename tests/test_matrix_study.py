@@ -86,21 +86,28 @@ def test_a_dead_local_workers_run_is_failed_and_queued_again_on_a_journal(tmp_pa
     study = journal_matrix(tmp_path)
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
     host = socket.gethostname()
     trials = []
-    for pid in (dead.pid, os.getpid()):  # a gone process, and a live one (this test's)
+    for pid in (dead.pid, live.pid):  # a gone process, and a live one
         trial = study.ask()
         trial.suggest_categorical("setup", SETUPS), trial.suggest_categorical("seed", [0, 1])
         trial.set_user_attr("worker", f"{host}:{pid}")
         trials.append(trial)
     storage = storages.open_storage(str(tmp_path / "journal.log"))
-    assert storages.fail_dead_workers(study, storage) == {trials[0].number: True}
+    try:
+        assert storages.fail_dead_workers(study, storage) == {trials[0].number: True}
+    finally:
+        live.kill()
     states = {t.number: t.state for t in study.get_trials()}
     assert states[trials[0].number] == TrialState.FAIL and states[trials[1].number] == TrialState.RUNNING
     (retry,) = [t for t in study.get_trials() if t.state == TrialState.WAITING]
     assert retry.params == study.trials[trials[0].number].params
     assert ms.progress(study)["waiting"] == {ms._point(retry)}
     assert storages.fail_dead_workers(study, storage) == {}  # once
+    reused = study.ask()  # a dead process's trial that names this one's pid, given again (a restart)
+    reused.set_user_attr("worker", f"{host}:{os.getpid()}")
+    assert storages.fail_dead_workers(study, storage) == {reused.number: True}
     with_one = study.ask()  # another dead worker's trial, failed by a second worker at the same moment
     with_one.set_user_attr("worker", f"{host}:{dead.pid}")
 
@@ -114,6 +121,30 @@ def test_a_dead_local_workers_run_is_failed_and_queued_again_on_a_journal(tmp_pa
 
 
 @pytest.mark.slow
+def test_a_run_queued_again_keeps_the_grid_order_and_an_interrupt_anywhere_queues_it(tmp_path, monkeypatch):
+    """A Ctrl-C outside training (here: as a run starts) queues the run again; its copy runs first,
+    then the grid goes on in its order: the copy takes a trial number, and the point of that number
+    is not pushed to the end."""
+    study = journal_matrix(tmp_path, seeds=(0, 1, 2))
+    storage = storages.open_storage(str(tmp_path / "journal.log"))
+    launched = []
+
+    def launch(bench, seed, *args, **kwargs):
+        launched.append((bench.name, seed))
+        if len(launched) == 1:
+            raise KeyboardInterrupt  # not training's Interrupted: before the run's training began
+
+    monkeypatch.setattr(ms, "launch", launch)  # no training: the test is about the order
+    monkeypatch.setattr(ms, "read_run", lambda folder: dict.fromkeys(ms.CSV_COLUMNS, 1))
+    monkeypatch.setattr(ms, "read_scores", lambda path: {"score": []})
+    with pytest.raises(KeyboardInterrupt):
+        ms.work(study, storage, tmp_path / "out", Caps(400), 0, True, log=lambda s: None)
+    assert ms.progress(study)["waiting"] == {("shared-ddpg", 0)}
+    assert ms.work(study, storage, tmp_path / "out", Caps(400), 0, True, log=lambda s: None) == 6
+    assert launched == [ms.points(study)[0], *ms.points(study)]
+    assert ms.progress(study)["done"] == set(ms.points(study))
+
+
 def test_the_report_from_a_journal_study_is_the_report_from_its_run_folders(tmp_path):
     out = tmp_path / "out"
     args = ["--smoke", "--only", *SETUPS, "--storage", str(tmp_path / "j.log"), "--out", str(out)]

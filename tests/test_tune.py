@@ -282,11 +282,37 @@ def test_the_entry_space_refuses_an_entry_outside_it(tmp_path, monkeypatch):
     )
     entry.update(learning_rate="2e-4")  # a YAML float without !!float is a string: read as the number
     assert tuning.entry_values(entry, "ddpg")["learning_rate"] == 2e-4
+    schedule = {"sb3_tennis.callbacks.GradientStepsCallback": {"schedule": {0: 8, 1000: 2}}}
+    entry["callback"] = [*entry["callback"], schedule]  # a schedule the space would drop: refused
+    with pytest.raises(SystemExit) as e:
+        tuning.main(["--algo", "ddpg", "--space", "entry", "--n-trials", "1", *FAST])
+    assert "the entry's sb3_tennis.callbacks.GradientStepsCallback is not in the space" in str(e.value.code)
     entry.pop("callback")
     with pytest.raises(SystemExit) as e:
         tuning.main(["--algo", "ddpg", "--space", "entry", "--n-trials", "1", *FAST])
     assert "the entry has no sb3_tennis.callbacks.ActionNoiseCallback" in str(e.value.code)
     assert not (tmp_path / "studies").exists()
+
+
+def test_the_entry_space_keeps_the_entrys_own_callback_settings():
+    """The baseline is the entry as it is, whatever its update callback's other settings; a
+    callback named without settings is read with its defaults."""
+    entry = tuning.project_entry("shared", "ddpg")
+    updates = {
+        "sb3_tennis.callbacks.UpdatesPerEpisodeCallback": {"updates": 100, "max_per_step": 8, "window": 5}
+    }
+    entry["callback"] = [entry["callback"][0], updates]
+    own = tuning.entry_values(entry, "ddpg")
+    assert own["updates_per_episode"] == 100
+    params = tuning.sample_entry_params(
+        optuna.trial.FixedTrial({**own, "updates_per_episode": 400}), entry, "ddpg"
+    )
+    assert params["callback"][1] == {
+        "sb3_tennis.callbacks.UpdatesPerEpisodeCallback": {"updates": 400, "max_per_step": 8, "window": 5}
+    }
+    entry["callback"] = [entry["callback"][0], "sb3_tennis.callbacks.UpdatesPerEpisodeCallback"]
+    with pytest.raises(tuning.TuneError, match="the entry's updates_per_episode None is outside the space"):
+        tuning.entry_values(entry, "ddpg")  # no updates: the callback itself would refuse it
 
 
 @pytest.mark.slow
@@ -581,6 +607,35 @@ def test_an_interrupted_study_exits_with_the_signals_code(signum, tmp_path, monk
     summary = json.loads(out.strip().splitlines()[-1])
     assert summary["interrupted"] == signal.Signals(signum).name and summary["ran"] == [0]  # no more trials
     assert f"interrupted ({signal.Signals(signum).name})" in out
+
+
+def test_a_signal_between_two_trials_trains_nothing_more(tmp_path, monkeypatch, capsys):
+    """A signal after one trial's end-of-trial check (here: while the next one is sampled) stops the
+    study before the next trial trains; that trial, with nothing in it, is not queued again."""
+    monkeypatch.chdir(tmp_path)
+    trained = []
+
+    class SignalWhileSampling(optuna.samplers.RandomSampler):
+        def before_trial(self, study, trial):
+            if trial.number == 1:
+                os.kill(os.getpid(), signal.SIGTERM)
+            super().before_trial(study, trial)
+
+    monkeypatch.setattr(tuning, "make_sampler", lambda *args: SignalWhileSampling(seed=0))
+    monkeypatch.setattr(
+        tuning,
+        "run_trial",
+        lambda trial, s, seed, f: (
+            trained.append(trial.number) or trial.suggest_float("learning_rate", 1e-5, 1e-3)
+        ),
+    )
+    with pytest.raises(SystemExit) as e:
+        tuning.main(["--n-trials", "5", *FAST])
+    assert e.value.code == 128 + signal.SIGTERM and trained == [0]
+    out = capsys.readouterr().out
+    assert "interrupted (SIGTERM)" in out and "queued again" not in out
+    states = [t.state for t in load(tmp_path, json.loads(out.strip().splitlines()[-1])).trials]
+    assert states == [TrialState.COMPLETE, TrialState.FAIL]
 
 
 def test_a_trial_cut_short_by_an_interrupt_is_queued_again_and_runs_first(tmp_path, monkeypatch, capsys):
