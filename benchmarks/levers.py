@@ -109,6 +109,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "maddpg-course": {"view": "joint", "algo": "maddpg", "entry": "maddpg:course"},
     # the seed report's configuration (independent DDPG, its hyperparameters, the course's noise)
     "seed-report": {"view": "independent", "entry": "ddpg:seed-report"},
+    # ... with both learners learning at every step from every court step (local critics)
+    "seed-report-simultaneous": {"view": "joint", "algo": "maddpg", "entry": "maddpg:seed-report"},
     "course-td3": course(algo="td3"),  # TD3's three refinements on top, then each one removed:
     "course-td3-no-smoothing": course(algo="td3", target_policy_noise=0.0),
     "course-td3-one-critic": course(

@@ -49,6 +49,38 @@ def test_critic_i_sees_the_other_rackets_observation_and_action(joint):
         assert g_obs[:, other_obs].abs().max() > 0 and g_act[:, other_act].abs().max() > 0
 
 
+@pytest.mark.parametrize("course", [False, True])
+def test_local_critic_i_sees_only_its_own_rackets_observation_and_action(tmp_path, joint, course):
+    """local_critics: independent learners' critics, Q_i(o_i, a_i), every twin, and in the actor
+    update (each head on its own action batch); save/load keeps them local."""
+    kwargs = dict(net_arch=[16, 16], local_critics=True, course=course, norm="batch" if course else None)
+    model = MADDPG("MlpPolicy", joint, twin_critics=True, **{**TINY, "policy_kwargs": kwargs})
+    assert model.critic.q.weights[0].shape == (4, 24 if course else 26, 16)  # (twins x heads, in, out)
+    obs, actions = obs_batch(), th.rand(8, 4, requires_grad=True)
+    own = {0: (slice(0, 24), slice(0, 2)), 1: (slice(24, 48), slice(2, 4))}
+    for twin in model.critic(obs, actions):
+        for i in (0, 1):
+            g_obs, g_act = th.autograd.grad(twin[:, i].sum(), (obs, actions), retain_graph=True)
+            other_obs, other_act = own[1 - i]
+            assert g_obs[:, other_obs].abs().max() == 0 and g_act[:, other_act].abs().max() == 0
+            assert g_obs[:, own[i][0]].abs().max() > 0 and g_act[:, own[i][1]].abs().max() > 0
+    per_head = th.rand(2, 8, 4, requires_grad=True)  # head i on per_head[i] (MADDPG's actor update)
+    q = model.critic.first_q_per_head(obs, per_head)
+    (g,) = th.autograd.grad(q[:, 0].sum(), per_head)
+    assert g[1].abs().max() == 0 and g[0, :, 2:].abs().max() == 0 and g[0, :, :2].abs().max() > 0
+    model.policy.set_training_mode(False)  # the same joint action for both heads: the first twin
+    same = model.critic.first_q_per_head(obs, actions.expand(2, -1, -1))
+    assert th.allclose(same, model.critic.q1_forward(obs, actions), atol=1e-6)
+    model.learn(200)
+    model.save(tmp_path / "local.zip")
+    loaded = MADDPG.load(tmp_path / "local.zip", env=joint, device="cpu")
+    assert loaded.policy.local_critics and loaded.critic.local
+    a, b = model.policy.state_dict(), loaded.policy.state_dict()
+    assert a.keys() == b.keys() and all(th.equal(a[k], b[k]) for k in a)
+    with pytest.raises(ValueError, match="local critics need one reward stream per agent"):
+        TD3(MADDPGPolicy, joint, policy_kwargs=dict(local_critics=True))  # one team reward
+
+
 def fill_buffer(model, reward_agent, n=500):
     """Random transitions in which only ``reward_agent`` is ever rewarded (+1), never done."""
     rng = np.random.default_rng(0)

@@ -51,6 +51,29 @@ matd3:
     - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: course-ou, sigma: 0.1, theta: 0.15}
     - sb3_tennis.callbacks.UpdatesPerEpisodeCallback: {updates: 200, max_per_step: 32}
 
+# The seed report's configuration with both agents learning at every step, as its two DDPG agents
+# did (the independent view alternates 2,000-step phases against a frozen opponent instead): two
+# independent DDPG learners, each critic on its own racket's observation and action only
+# (local_critics), actor 24-256-128-2 (tanh), critic (24+2)-256-128-1, learning rates 1e-4, batch
+# 128, buffer 1e5, gamma 0.99, tau 1e-3, one update per court step, the course's noise (uniform
+# increments) theta 0.2 sigma 0.15. Not reproduced: the report's critic gradient clipping at 1.
+# Measured by `python benchmarks/levers.py seed-report-simultaneous --seed S` (docs/learning.md).
+seed-report:
+  n_timesteps: !!float 2e6
+  policy: MlpPolicy
+  n_envs: 1
+  learning_rate: !!float 1e-4
+  buffer_size: 100000
+  batch_size: 128
+  tau: 0.001
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 1
+  learning_starts: 128
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 128], qf=[256, 128]), local_critics=True)"
+  callback:
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: course-ou, sigma: 0.15, theta: 0.2}
+
 # The course-style MADDPG at the course's budget (4 updates per court step), without the
 # default's per-episode budget: the lever maddpg-course (docs/learning.md).
 # Train it with: python -m sb3_tennis.train --view joint --algo maddpg --config zoo_configs/maddpg.yml:course

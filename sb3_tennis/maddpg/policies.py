@@ -9,6 +9,8 @@ TD3 step (``benchmarks/maddpg_speed.py``).
 :class:`sb3_tennis.policies.CoursePolicy` does for DDPG and TD3: a normalisation layer after the
 first hidden layer, the course's initialisation, and critics that take the joint action at their
 second layer. Each member keeps its own normalisation statistics and affine parameters.
+``local_critics`` gives each agent critics of its own observation and action only: independent
+learners trained together.
 """
 
 from __future__ import annotations
@@ -246,7 +248,11 @@ class CentralizedCritics(BaseModel):
     MADDPG). ``forward`` returns a tuple of ``n_critics`` tensors of shape ``(batch, n_heads)``,
     the shape SB3's TD3 expects when ``n_heads`` is 1. With ``course`` the joint observation alone
     enters the first layer and the joint action joins at the second (the course's critic);
-    ``norm``: as for :class:`MADDPGPolicy`."""
+    ``norm``: as for :class:`MADDPGPolicy`.
+
+    :param local_split: the agent split (one head per agent): then head i's critics see only agent
+        i's observation and action slices, ``Q_i(o_i, a_i)``: independent learners' critics.
+    """
 
     def __init__(
         self,
@@ -258,12 +264,28 @@ class CentralizedCritics(BaseModel):
         n_heads: int = 1,
         norm: str | None = None,
         course: bool = False,
+        local_split: AgentSplit | None = None,
         **kwargs: Any,
     ) -> None:
         super().__init__(observation_space, action_space, **kwargs)
         self.n_critics, self.n_heads, self.course = n_critics, n_heads, course
         obs_dim, act_dim = observation_space.shape[0], action_space.shape[0]
         members = n_critics * n_heads
+        self.local = local_split is not None
+        if local_split is not None:
+            if len(local_split["actions"]) != n_heads:
+                raise ValueError(
+                    f"local critics need one reward stream per agent: n_heads {n_heads}, "
+                    f"{len(local_split['actions'])} agents (MADDPG sets it; SB3's TD3 has one)"
+                )
+            obs_index, act_index = (
+                th.tensor([list(range(lo, hi)) for lo, hi in local_split[k]])
+                for k in ("observations", "actions")
+            )
+            heads = th.arange(members) % n_heads  # member m: twin m // n_heads of head m % n_heads
+            self.register_buffer("obs_index", obs_index[heads], persistent=False)  # (members, obs_i)
+            self.register_buffer("act_index", act_index[heads], persistent=False)  # (members, act_i)
+            obs_dim, act_dim = obs_index.shape[1], act_index.shape[1]
         if course:
             net_arch = check_arch(net_arch, "critic")
             self.q = BatchedMLP(
@@ -276,9 +298,16 @@ class CentralizedCritics(BaseModel):
         """``(members, batch, 1)`` for actions ``(batch, act)``, or ``(members, batch, act)``
         (one action batch per member)."""
         obs = obs.float()
+        if self.local:  # each member's own agent's slices: (k, batch, obs_i) and (k, batch, act_i)
+            k = members or self.n_critics * self.n_heads
+            obs = obs[:, self.obs_index[:k]].transpose(0, 1)
+            if actions.dim() == 2:
+                actions = actions[:, self.act_index[:k]].transpose(0, 1)
+            else:
+                actions = actions.gather(2, self.act_index[:k].unsqueeze(1).expand(-1, actions.shape[1], -1))
         if self.course:
             return self.q(obs, extra=actions, members=members)
-        if actions.dim() == 3:
+        if actions.dim() == 3 and obs.dim() == 2:
             obs = obs.unsqueeze(0).expand(actions.shape[0], -1, -1)
         return self.q(th.cat([obs, actions], dim=-1), members=members)
 
@@ -318,6 +347,10 @@ class MADDPGPolicy(TD3Policy):
         course's initialisation, and critics that take the joint action at their second layer
         (they then need at least two hidden layers). ``course=True, norm="batch"`` is the course's
         Tennis agent.
+    :param local_critics: each agent's critics see only its own observation and action,
+        ``Q_i(o_i, a_i)``, in place of everything: MADDPG then trains independent DDPG (or TD3)
+        learners, simultaneously, from one buffer (the seed report's setup 3). Needs one reward
+        stream per agent (MADDPG's ``n_heads``).
     :param kwargs: the other arguments of ``TD3Policy``; ``optimizer_kwargs`` defaults to
         ``{"foreach": True}`` (:func:`sb3_tennis.policies.foreach_optimizer`).
     """
@@ -336,6 +369,7 @@ class MADDPGPolicy(TD3Policy):
         n_heads: int = 1,
         norm: str | None = None,
         course: bool = False,
+        local_critics: bool = False,
         **kwargs: Any,
     ) -> None:
         obs_dim, act_dim = observation_space.shape[0], action_space.shape[0]
@@ -343,7 +377,7 @@ class MADDPGPolicy(TD3Policy):
             agent_split = equal_split(obs_dim, act_dim, n_agents)
         self.agent_split = check_split(agent_split, obs_dim, act_dim)
         self.share_actor, self.n_heads = share_actor, n_heads
-        self.norm, self.course = check_norm(norm), course
+        self.norm, self.course, self.local_critics = check_norm(norm), course, bool(local_critics)
         super().__init__(
             observation_space,
             action_space,
@@ -376,6 +410,7 @@ class MADDPGPolicy(TD3Policy):
             self.n_heads,
             self.norm,
             self.course,
+            self.agent_split if self.local_critics else None,
         ).to(self.device)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
@@ -386,6 +421,7 @@ class MADDPGPolicy(TD3Policy):
             n_heads=self.n_heads,
             norm=self.norm,
             course=self.course,
+            local_critics=self.local_critics,
         )
         return data
 
