@@ -111,6 +111,13 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "seed-report": {"view": "independent", "entry": "ddpg:seed-report"},
     # ... with both learners learning at every step from every court step (local critics)
     "seed-report-simultaneous": {"view": "joint", "algo": "maddpg", "entry": "maddpg:seed-report"},
+    # ... with SB3's Gaussian OU noise (dt = 1) in place of the course's drifting one, same sigma, theta
+    "seed-report-simultaneous-gaussian": {
+        "view": "joint",
+        "algo": "maddpg",
+        "entry": "maddpg:seed-report",
+        "callback": noise(noise_type="ornstein-uhlenbeck", sigma=0.15, theta=0.2),
+    },
     "course-td3": course(algo="td3"),  # TD3's three refinements on top, then each one removed:
     "course-td3-no-smoothing": course(algo="td3", target_policy_noise=0.0),
     "course-td3-one-critic": course(
