@@ -11,18 +11,17 @@ storage alone, wherever the run folders are. The trial's value is the court step
 court steps played, for a run that did not solve within its caps; ``row["solved"]`` tells which).
 
 The grid is ordered seed by seed. A worker runs the study's oldest queued trial (a stopped or
-failed run's copy) and otherwise queues the grid's first point without a trial and runs that, so a
-matrix cut short holds whole seeds. Two workers that queue the same point at the same moment both
-run it (Optuna's ``enqueue_trial(skip_if_exists=True)`` is not atomic); the report keeps the last.
-A worker stops when every point has a finished trial. While only runs of other workers are left it
-waits for them: on a database storage (RDB: PostgreSQL, MySQL, SQLite) a
-worker that stops sending heartbeats for ``grace_period`` seconds has its trial marked FAIL, and
-a copy of it is queued (``sb3_tennis.storages.retry_trial``) for the next free worker; that
-worker resumes the run from its checkpoint where the run folder is on its machine (a shared
-``--out``), and starts it again elsewhere. A journal file has no heartbeats: there, a RUNNING trial
-of a dead worker process on the same machine is failed and queued again the same way. A worker
-stopped by SIGINT or SIGTERM checkpoints its run, queues it again and exits (130 or 143), at any
-moment: while it trains, loads a checkpoint or waits.
+failed run's copy); a new trial takes the grid's first point that no earlier trial holds
+(``OrderedGridSampler``), so a matrix cut short holds whole seeds. A worker stops when every point
+has a finished trial. While only runs of other workers are left it waits for them: on a database
+storage (RDB: PostgreSQL, MySQL, SQLite) a worker that stops sending heartbeats for
+``grace_period`` seconds has its trial marked FAIL, and a copy of it is queued
+(``sb3_tennis.storages.retry_trial``) for the next free worker; that worker resumes the run from
+its checkpoint where the run folder is on its machine (a shared ``--out``), and starts it again
+elsewhere. A journal file has no heartbeats: there, a RUNNING trial of a dead worker process on the
+same machine is failed and queued again the same way. A worker stopped by SIGINT or SIGTERM
+checkpoints its run, queues it again and exits (130 or 143), at any moment: while it trains, loads
+a checkpoint or waits.
 
 The study records the grid, caps and after-solve episodes it was created with, and each setup's
 ``zoo_configs/`` entry; a worker started with other ones, or after an entry changed, is refused,
@@ -50,15 +49,41 @@ POLL_SECONDS = 5.0  # how often a worker with nothing to do looks for a dead wor
 TrialState = optuna.trial.TrialState
 
 
+class GridExhausted(optuna.TrialPruned):
+    """A new trial found every grid point held by an earlier trial (two workers started the last
+    point's trial at once): it runs nothing."""
+
+
 class OrderedGridSampler(optuna.samplers.GridSampler):
     """Optuna's ``GridSampler`` with its points in the grid's own order (the parameters by sorted
-    name: seed, then setup) rather than shuffled: used alone (``study.optimize``), trial *n* runs
-    point *n* while the grid lasts. :func:`work` queues each point itself, in this order, so that a
-    queued copy of a stopped run, which takes a trial number, does not push a point to the end."""
+    name: seed, then setup) rather than shuffled, each handed out once: a new trial takes the first
+    point that no trial of a lower number holds (:func:`assignments`). That depends only on the
+    trials before it, so workers that start trials at the same moment get different points; and a
+    queued copy of a stopped run, which takes a trial number, pushes no point to the end, as the
+    number-based ``GridSampler`` does."""
 
     def __init__(self, search_space: dict[str, list[Any]]) -> None:
         super().__init__(search_space, seed=0)
         self._all_grids = list(itertools.product(*self._search_space.values()))
+        self._chosen: dict[int, tuple[str, int]] = {}  # this worker's trials: their points
+
+    def before_trial(self, study: optuna.Study, trial: optuna.trial.FrozenTrial) -> None:
+        pass  # the point is chosen when the trial samples it (GridSampler: by number, here)
+
+    def after_trial(
+        self, study: optuna.Study, trial: optuna.trial.FrozenTrial, state: Any, values: Any
+    ) -> None:
+        pass  # workers stop on the grid's progress (work), not on the sampler's count
+
+    def sample_independent(
+        self, study: optuna.Study, trial: optuna.trial.FrozenTrial, param_name: str, distribution: Any
+    ) -> Any:
+        if trial.number not in self._chosen:
+            point = assignments(study).get(trial.number)
+            if point is None:
+                raise GridExhausted(f"trial {trial.number}: every grid point is held by an earlier trial")
+            self._chosen[trial.number] = point
+        return dict(zip(("setup", "seed"), self._chosen[trial.number]))[param_name]
 
 
 def grid(setups: Sequence[BenchSetup], seeds: Sequence[int]) -> dict[str, list[Any]]:
@@ -127,12 +152,33 @@ def _point(trial: optuna.trial.FrozenTrial) -> tuple[str, int] | None:
     return (params["setup"], int(params["seed"])) if {"setup", "seed"} <= set(params) else None
 
 
+def assignments(study: optuna.Study) -> dict[int, tuple[str, int] | None]:
+    """Every trial's grid point, by number: the one it ran or is queued with (its parameters, an
+    older ``GridSampler``'s ``grid_id``); for an unfinished trial that has not sampled yet, the first
+    point in the grid's order that no trial of a lower number holds. A finished trial that never
+    sampled holds none."""
+    order = points(study)
+    held: set[tuple[str, int]] = set()
+    out: dict[int, tuple[str, int] | None] = {}
+    for trial in study.get_trials(deepcopy=False):
+        point = _point(trial)
+        if point is None and "grid_id" in trial.system_attrs:
+            point = order[trial.system_attrs["grid_id"]]  # the GridSampler's order is this order
+        elif point is None and not trial.state.is_finished():
+            point = next((p for p in order if p not in held), None)
+        out[trial.number] = point
+        if point is not None:
+            held.add(point)
+    return out
+
+
 def progress(study: optuna.Study) -> dict[str, set[tuple[str, int]]]:
     """The grid's points by state: ``done`` (a COMPLETE trial), ``failed`` (only FAIL trials, and
     no copy queued), ``running``, ``waiting`` (a queued copy) and ``todo`` (no trial yet)."""
     by_state: dict[TrialState, set[tuple[str, int]]] = {}
+    assigned = assignments(study)
     for trial in study.get_trials(deepcopy=False):
-        if (point := _point(trial)) is not None:
+        if (point := assigned.get(trial.number)) is not None:
             by_state.setdefault(trial.state, set()).add(point)
     done = by_state.get(TrialState.COMPLETE, set())
     running = by_state.get(TrialState.RUNNING, set()) - done
@@ -192,9 +238,6 @@ def work(
                 fail_dead_workers(study, storage)
             state = progress(study)
             if state["todo"] or state["waiting"]:
-                if not state["waiting"]:  # the grid's next point, in its order
-                    name, seed = next(p for p in points(study) if p in state["todo"])
-                    study.enqueue_trial({"setup": name, "seed": seed}, skip_if_exists=True)
                 study.optimize(lambda t: run_point(t, out, caps, after_solve, smoke, log), n_trials=1)
                 ran, waiting_for = ran + 1, None
             elif state["running"]:

@@ -55,6 +55,26 @@ def test_the_grid_runs_seed_by_seed_in_the_matrix_order(tmp_path):
     assert ms.progress(study)["done"] == set(sampled) and not ms.progress(study)["todo"]
 
 
+def test_trials_started_at_once_get_different_points_and_an_empty_failed_one_holds_none(tmp_path):
+    """Workers that start trials at the same moment (both asked before either samples) get
+    different points; a trial that failed before sampling holds none; an exhausted grid runs none."""
+    study = journal_matrix(tmp_path)
+    first, second = study.ask(), study.ask()  # two workers, at once
+    lost = study.ask()
+    study.tell(lost, state=TrialState.FAIL)  # killed before it sampled: its point goes to the next
+    third = study.ask()
+
+    def sample(trial):
+        return (trial.suggest_categorical("setup", SETUPS), trial.suggest_categorical("seed", [0, 1]))
+
+    assert [sample(t) for t in (second, first, third)] == [ms.points(study)[i] for i in (1, 0, 2)]
+    assert ms.progress(study)["running"] == set(ms.points(study)[:3])
+    fourth, extra = study.ask(), study.ask()
+    assert sample(fourth) == ms.points(study)[3]
+    with pytest.raises(ms.GridExhausted):
+        sample(extra)
+
+
 def test_a_worker_with_other_settings_is_refused_naming_them(tmp_path):
     journal_matrix(tmp_path)
     with pytest.raises(ValueError, match=r"cap_episodes: the study has None, this worker 100"):
