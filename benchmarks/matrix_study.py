@@ -30,7 +30,6 @@ naming what differs.
 
 from __future__ import annotations
 
-import itertools
 import time
 import warnings
 from collections.abc import Callable, Sequence
@@ -64,7 +63,6 @@ class OrderedGridSampler(optuna.samplers.GridSampler):
 
     def __init__(self, search_space: dict[str, list[Any]]) -> None:
         super().__init__(search_space, seed=0)
-        self._all_grids = list(itertools.product(*self._search_space.values()))
         self._chosen: dict[int, tuple[str, int]] = {}  # this worker's trials: their points
 
     def before_trial(self, study: optuna.Study, trial: optuna.trial.FrozenTrial) -> None:
@@ -152,15 +150,17 @@ def _point(trial: optuna.trial.FrozenTrial) -> tuple[str, int] | None:
     return (params["setup"], int(params["seed"])) if {"setup", "seed"} <= set(params) else None
 
 
-def assignments(study: optuna.Study) -> dict[int, tuple[str, int] | None]:
+def assignments(
+    study: optuna.Study, trials: Sequence[optuna.trial.FrozenTrial] | None = None
+) -> dict[int, tuple[str, int] | None]:
     """Every trial's grid point, by number: the one it ran or is queued with (its parameters, an
     older ``GridSampler``'s ``grid_id``); for an unfinished trial that has not sampled yet, the first
     point in the grid's order that no trial of a lower number holds. A finished trial that never
-    sampled holds none."""
+    sampled holds none. ``trials``: the study's trials, read once by the caller (default: read here)."""
     order = points(study)
     held: set[tuple[str, int]] = set()
     out: dict[int, tuple[str, int] | None] = {}
-    for trial in study.get_trials(deepcopy=False):
+    for trial in study.get_trials(deepcopy=False) if trials is None else trials:
         point = _point(trial)
         if point is None and "grid_id" in trial.system_attrs:
             point = order[trial.system_attrs["grid_id"]]  # the GridSampler's order is this order
@@ -176,9 +176,10 @@ def progress(study: optuna.Study) -> dict[str, set[tuple[str, int]]]:
     """The grid's points by state: ``done`` (a COMPLETE trial), ``failed`` (only FAIL trials, and
     no copy queued), ``running``, ``waiting`` (a queued copy) and ``todo`` (no trial yet)."""
     by_state: dict[TrialState, set[tuple[str, int]]] = {}
-    assigned = assignments(study)
-    for trial in study.get_trials(deepcopy=False):
-        if (point := assigned.get(trial.number)) is not None:
+    trials = study.get_trials(deepcopy=False)  # one snapshot for the points and the states
+    assigned = assignments(study, trials)
+    for trial in trials:
+        if (point := assigned[trial.number]) is not None:
             by_state.setdefault(trial.state, set()).add(point)
     done = by_state.get(TrialState.COMPLETE, set())
     running = by_state.get(TrialState.RUNNING, set()) - done

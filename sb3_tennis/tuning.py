@@ -947,10 +947,9 @@ def tune(argv: list[str] | None = None) -> dict[str, Any]:
             except KeyboardInterrupt as e:  # the training of a trial stopped by the signal
                 stop.signum = getattr(e, "signum", signal.SIGINT)
                 cut = study.get_trials(deepcopy=False)[started[-1]] if started else None
+                # requeued if it had parameters (a trial cut before it sampled holds nothing)
                 sampled = cut is not None and (cut.params or "fixed_params" in cut.system_attrs)
-                if (
-                    sampled and cut.state == optuna.trial.TrialState.FAIL
-                ):  # (a fresh one with nothing in it: not)
+                if sampled and cut.state == optuna.trial.TrialState.FAIL:
                     queued = retry_trial(study, cut, args.max_retry)
                     print(
                         f"trial {cut.number} was cut short (FAIL)"

@@ -238,7 +238,7 @@ def test_a_killed_worker_loses_only_its_run_which_the_other_redoes(pg_matrix, tm
         assert time.monotonic() < deadline and victim.poll() is None, "no moment to kill the worker"
         now = trials()
         mine = [t for t in now if t.user_attrs.get("worker", "").endswith(f":{victim.pid}")]
-        running = [t for t in mine if t.state == TrialState.RUNNING]
+        running = [t for t in mine if t.state == TrialState.RUNNING and ms._point(t)]  # sampled: point known
         done_before = {t.number: (t.params, t.value) for t in now if t.state == TrialState.COMPLETE}
         if running and done_before:
             break

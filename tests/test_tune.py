@@ -506,8 +506,11 @@ def test_a_killed_workers_trial_fails_and_is_retried_by_the_survivor(pg_study, t
     while True:  # the moment: both in a trial, some trial finished, the survivor has trials to go
         assert time.monotonic() < deadline and victim.poll() is None, "no moment to kill the worker"
         trials = pg_trials(pg_study, storage)
-        running, survivor_done = (
-            of(victim, trials, TrialState.RUNNING),
+        (
+            running,
+            survivor_done,
+        ) = (  # the victim's trial once sampled (its entry is set right after)
+            [t for t in of(victim, trials, TrialState.RUNNING) if "entry" in t.user_attrs],
             of(survivor, trials, TrialState.COMPLETE),
         )
         done_before = {t.number: t.value for t in trials if t.state == TrialState.COMPLETE}
