@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import sys
 from pathlib import Path
 from typing import Any
@@ -31,12 +32,13 @@ if str(ROOT) not in sys.path:  # run as a script: benchmarks/ is then not import
 from benchmarks.matrix import SEED_REPORT_EPISODES  # noqa: E402
 from benchmarks.report import _median_with_unsolved, _num, read_csv  # noqa: E402
 from sb3_tennis.config import read_entry  # noqa: E402
+from sb3_tennis.run import atomic_write  # noqa: E402
 from sb3_tennis.train import Setup, train, zoo_config_path  # noqa: E402
 
 DEFAULT_OUT = ROOT / "benchmarks" / "results-levers"
 COLUMNS = (
     "variant", "seed", "solved_at", "episodes", "env_steps", "timesteps", "gradient_steps", "wall_clock",
-    "best_mean",
+    "best_mean", "machine",
 )  # fmt: skip
 COURSE_NOISE = {"noise_type": "course-ou", "sigma": 0.1, "theta": 0.15}
 
@@ -194,14 +196,29 @@ def run_variant(name: str, seed: int, out: Path, cap_episodes: int, cap_seconds:
     setup.max_episodes, setup.max_seconds = cap_episodes, cap_seconds
     summary = train(setup, out=folder, progress_bar=False, verbose=0)
     row = {"variant": name, "seed": seed, **{k: summary.get(k) for k in COLUMNS[2:]}}
-    path = out / "levers.csv"
+    append_row(out / "levers.csv", row)
+    return row
+
+
+def append_row(path: Path, row: dict[str, Any]) -> None:
+    """Append ``row`` to levers.csv; a file with older columns is first rewritten with today's (the
+    new columns empty in its rows)."""
+    if path.exists():
+        with open(path, newline="") as f:
+            reader = csv.DictReader(f)
+            if tuple(reader.fieldnames or ()) != COLUMNS:
+                old = list(reader)
+                text = io.StringIO()
+                writer = csv.DictWriter(text, COLUMNS, lineterminator="\n")
+                writer.writeheader()
+                writer.writerows({k: r.get(k, "") for k in COLUMNS} for r in old)
+                atomic_write(path, text.getvalue().encode())
     new = not path.exists()
     with open(path, "a", newline="") as f:
-        writer = csv.DictWriter(f, COLUMNS)
+        writer = csv.DictWriter(f, COLUMNS, lineterminator="\n")
         if new:
             writer.writeheader()
         writer.writerow(row)
-    return row
 
 
 def describe(value: Any) -> Any:
@@ -218,16 +235,24 @@ def describe(value: Any) -> Any:
     return " + ".join(parts)
 
 
+def cpu(row: dict[str, str]) -> str:
+    """The CPU of a row's ``machine`` (``"AMD EPYC"``), "" where it was not recorded."""
+    return (row.get("machine") or "").split(",")[0]
+
+
 def table(rows: list[dict[str, str]]) -> str:
     """The ablation table: per variant, the seeds solved and the medians to solve over every seed
-    run (an unsolved seed counts as never solving, so a median is "unsolved" unless half solved)."""
+    run (an unsolved seed counts as never solving, so a median is "unsolved" unless half solved).
+    Rows of several machines get a column naming the CPU, and a row per variant and CPU: the same
+    seed gives other episodes on another CPU, and other wall-clocks."""
+    by_cpu = len({cpu(r) for r in rows}) > 1
     header = (
-        "| variant | what it changes | solved | episodes | court steps | gradient steps | wall-clock |\n"
-        "|---|---|---:|---:|---:|---:|---:|\n"
+        "| variant | what it changes | " + "machine | " * by_cpu + "solved | episodes | court steps"
+        " | gradient steps | wall-clock |\n|---|---|" + "---|" * by_cpu + "---:|---:|---:|---:|---:|\n"
     )
     lines = []
-    for name in dict.fromkeys(r["variant"] for r in rows):
-        runs = [r for r in rows if r["variant"] == name]
+    for name, machine in dict.fromkeys((r["variant"], cpu(r) if by_cpu else "") for r in rows):
+        runs = [r for r in rows if r["variant"] == name and (not by_cpu or cpu(r) == machine)]
         solved = [bool(r["solved_at"]) for r in runs]
 
         def median(key: str, runs=runs, solved=solved) -> float | None:
@@ -240,6 +265,7 @@ def table(rows: list[dict[str, str]]) -> str:
         cells = [
             name,
             ", ".join(f"{k}: {v}" for k, v in changes.items()).replace("|", "/") or "-",
+            *([machine or "not recorded"] if by_cpu else []),
             f"{sum(solved)}/{len(runs)}",
             _num(_median_with_unsolved([int(r["solved_at"]) if r["solved_at"] else None for r in runs])),
             _num(median("env_steps")),

@@ -53,7 +53,7 @@ CSV_COLUMNS = (
     "env_steps_to_solve", "gradient_steps_to_solve", "timesteps_to_solve", "wall_clock_to_solve_s",
     "best_mean_100", "collapsed", "collapsed_at", "min_mean_after_solve", "episodes_after_solve",
     "final_mean_100", "episodes", "env_steps", "gradient_steps", "timesteps", "wall_clock_s", "cap",
-    "cap_episodes", "cap_seconds", "resumes", "run_dir",
+    "cap_episodes", "cap_seconds", "resumes", "run_dir", "machine",
 )  # fmt: skip
 TABLE_COLUMNS = (
     "setup", "view", "algo", "obs", "solved", "episodes to solve, median (range)",
@@ -286,6 +286,7 @@ def read_run(folder: Path) -> dict[str, Any] | None:
         **(caps.record() if caps else dict.fromkeys(("cap", "cap_episodes", "cap_seconds"))),
         resumes=int(bench.get("resumes", 0)),
         run_dir=str(folder),
+        machine=(Run(folder).summary() or {}).get("machine", ""),  # where its last session ran
     )
     if row["solved"]:
         row["status"] = "solved"

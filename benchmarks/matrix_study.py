@@ -40,7 +40,7 @@ import optuna
 
 from benchmarks.matrix import BY_NAME, CSV_COLUMNS, BenchSetup, Caps, launch, read_run, run_dir
 from sb3_tennis.plot import read_scores
-from sb3_tennis.storages import fail_dead_workers, heartbeat_enabled, worker_name
+from sb3_tennis.storages import fail_dead_workers, heartbeat_enabled, mark_worker
 from sb3_tennis.train import Interrupted, stop_signals
 
 DEFAULT_STUDY = "tennis-matrix"
@@ -193,7 +193,7 @@ def run_point(
     trial: optuna.Trial, out: Path, caps: Caps, after_solve: int, smoke: bool, log: Callable[[str], Any]
 ) -> float:
     """The objective: train (or resume) the trial's run; record its row and scores with the trial."""
-    trial.set_user_attr("worker", worker_name())  # first: a worker killed from here on is found dead
+    mark_worker(trial)  # first: a worker killed from here on is found dead
     space = trial.study.user_attrs["matrix"]["grid"]
     name = trial.suggest_categorical("setup", space["setup"])
     seed = int(trial.suggest_categorical("seed", space["seed"]))

@@ -41,7 +41,7 @@ def write_csv(rows: Iterable[dict[str, Any]], path: Path) -> None:
     text = io.StringIO()
     writer = csv.writer(text, lineterminator="\n")
     writer.writerow(CSV_COLUMNS)
-    writer.writerows([_cell(row[c]) for c in CSV_COLUMNS] for row in rows)
+    writer.writerows([_cell(row.get(c)) for c in CSV_COLUMNS] for row in rows)  # older rows lack some
     _write(Path(path), text.getvalue())
 
 

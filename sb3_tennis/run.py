@@ -8,7 +8,7 @@ the scores file. Used by the training command, evaluate, tune.py and the benchma
       scores.png           the learning curve
       model.zip            the final model (model_player_0.zip, model_player_1.zip: a view of two models)
       summary.json         the counters where training stopped: episodes, court steps, timesteps,
-                           gradient steps, wall-clock, solved_at, what stopped it
+                           gradient steps, wall-clock, solved_at, what stopped it, the machine
       tb/                  TensorBoard logs
       checkpoint/
         state.json         the manifest: counters, the generation's folder, each file's size and sha256
@@ -29,6 +29,7 @@ import io
 import itertools
 import json
 import os
+import platform
 import shutil
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -45,6 +46,24 @@ MORE_STATE_KEYS = ("gradient_steps",)  # counters of newer checkpoints (an older
 
 class CheckpointError(ValueError):
     """A checkpoint that is missing, incomplete or inconsistent: it is not resumed from."""
+
+
+def machine() -> str:
+    """The CPU and PyTorch build that trained, e.g. ``"AMD EPYC, 2 cores, torch 2.13.0 AVX2"``.
+
+    The same seed gives the same episodes on the same machine kind; across CPUs the gradient steps'
+    floats differ (PyTorch's kernels and MKL pick code paths by CPU), so runs diverge. Every summary
+    records it so that a number carries where it was measured."""
+    import torch
+
+    name = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            name = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    capability = torch.backends.cpu.get_cpu_capability()
+    return f"{name}, {os.cpu_count()} cores, torch {torch.__version__} {capability}"
 
 
 # --- writing files -------------------------------------------------------------------------------

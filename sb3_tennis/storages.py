@@ -30,6 +30,23 @@ def worker_name() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
 
+def process_started(pid: int) -> int | None:
+    """When process ``pid`` started (clock ticks since boot, from /proc), None where unknown: a pid
+    given again to a new process has another start."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return int(f.read().rpartition(")")[2].split()[19])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def mark_worker(trial: optuna.Trial) -> None:
+    """Name this process as the worker of ``trial`` (``user_attrs["worker"]``, ``host:pid``, and its
+    start, ``"worker_started"``), so that :func:`fail_dead_workers` knows when it is gone."""
+    trial.set_user_attr("worker", worker_name())
+    trial.set_user_attr("worker_started", process_started(os.getpid()))
+
+
 def open_storage(
     spec: str, heartbeat_interval: int = 30, grace_period: int | None = None, max_retry: int | None = 3
 ) -> optuna.storages.BaseStorage:
@@ -110,7 +127,8 @@ def heartbeat_enabled(storage: optuna.storages.BaseStorage) -> bool:
     return isinstance(storage, optuna.storages.RDBStorage) and storage.get_heartbeat_interval() is not None
 
 
-RUN_ATTRS = ("worker", "runs", "solved", "error", "pruned", "row", "scores")  # a run's own user attrs
+# a run's own user attrs
+RUN_ATTRS = ("worker", "worker_started", "runs", "solved", "error", "pruned", "row", "scores")
 
 
 def retry_trial(study: optuna.Study, trial: optuna.trial.FrozenTrial, max_retry: int | None = 3) -> bool:
@@ -139,11 +157,12 @@ def fail_dead_workers(
 ) -> dict[int, bool]:
     """A storage without heartbeats (a journal file): the RUNNING trials of worker processes of this
     machine that are gone (``user_attrs["worker"]``, ``host:pid``) become FAIL and are queued again
-    with :func:`retry_trial`. The trials failed, by number: whether each was queued again. Called
-    while this process runs no trial: a RUNNING trial that names this process's own pid is then a
-    dead process's, whose pid was given again (a restarted container)."""
+    with :func:`retry_trial`. The trials failed, by number: whether each was queued again. A process
+    with the trial's pid but another start (``"worker_started"``) is a new one that got the dead
+    worker's pid. Called while this process runs no trial: a RUNNING trial that names this process's
+    own pid is then a dead process's, whose pid was given again (a restarted container)."""
 
-    def alive(pid: int) -> bool:
+    def alive(pid: int, started: int | None) -> bool:
         if pid == os.getpid():
             return False
         try:
@@ -151,14 +170,15 @@ def fail_dead_workers(
         except ProcessLookupError:
             return False
         except PermissionError:
-            return True
-        return True
+            pass
+        return started is None or process_started(pid) in (None, started)
 
     study_id = storage.get_study_id_from_name(study.study_name)
     failed = {}
     for trial in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
         host, _, pid = str(trial.user_attrs.get("worker", "")).rpartition(":")
-        if host == socket.gethostname() and pid.isdigit() and not alive(int(pid)):
+        started = trial.user_attrs.get("worker_started")
+        if host == socket.gethostname() and pid.isdigit() and not alive(int(pid), started):
             trial_id = storage.get_trial_id_from_study_id_trial_number(study_id, trial.number)
             try:
                 storage.set_trial_state_values(trial_id, optuna.trial.TrialState.FAIL)

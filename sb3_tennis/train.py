@@ -34,7 +34,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from sb3_tennis import views
 from sb3_tennis.config import Hyperparams, read_entry, resolve
 from sb3_tennis.core import CourtSettings
-from sb3_tennis.run import Run
+from sb3_tennis.run import Run, machine
 from sb3_tennis.score import ScoreTracker
 
 VIEWS = tuple(views.REGISTRY)
@@ -270,7 +270,7 @@ def train(
     training stops at its next step, the checkpoint and the models are saved there, and
     :class:`Interrupted` is raised. Returns the run's summary (also written to its summary.json):
     solved_at (episode), episodes, env_steps, timesteps, gradient_steps, wall_clock, best_mean,
-    stopped_by, run folder.
+    stopped_by, run folder, machine (:func:`sb3_tennis.run.machine`).
     """
     import torch as th
     from stable_baselines3.common.callbacks import CallbackList
@@ -426,6 +426,7 @@ def train(
         "this_session_s": round(time.perf_counter() - start, 1),
         "best_mean": None if t.best_mean == float("-inf") else round(t.best_mean, 4),
         "stopped_by": stopped_by or ("budget" if learner.num_timesteps >= total else "callback"),
+        "machine": machine(),
     }
     run.write_summary(summary)
     return summary

@@ -62,6 +62,7 @@ from sb3_tennis.score import SOLVED_MEAN, ScoreTracker
 from sb3_tennis.storages import (
     fail_dead_workers,
     heartbeat_enabled,
+    mark_worker,
     open_storage,
     retry_trial,
     shown_storage,
@@ -418,7 +419,7 @@ class StudySetup:
 
 def run_trial(trial: optuna.Trial, setup: StudySetup, seed: int, folder: Path) -> float:
     """Train the trial's entry through the training command; the objective's value."""
-    trial.set_user_attr("worker", worker_name())  # first: a worker killed from here on is found dead
+    mark_worker(trial)  # first: a worker killed from here on is found dead
     entry = build_entry(setup.view, setup.algo, sample_params(trial, setup))
     trial.set_user_attr("entry", entry)
     trials = folder / "trials"

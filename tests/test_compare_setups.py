@@ -13,6 +13,7 @@ from stable_baselines3.common.save_util import load_from_zip_file
 from benchmarks import compare_setups as cs
 from benchmarks import matrix, stats
 from sb3_tennis.callbacks import CSV_FIELDS
+from sb3_tennis.run import machine
 from sb3_tennis.train import Run
 
 
@@ -27,6 +28,15 @@ def run_main(argv):
 def smoke(tmp_path_factory):
     out = tmp_path_factory.mktemp("smoke")
     return out, run_main(["--smoke", "--out", str(out)])
+
+
+def test_rows_recorded_before_machines_were_get_an_empty_machine_cell(tmp_path):
+    from benchmarks.report import write_csv
+
+    old = {c: 1 for c in cs.CSV_COLUMNS if c != "machine"}  # a matrix trial's row of an older version
+    write_csv([old, {**old, "machine": "AMD EPYC"}], tmp_path / "runs.csv")
+    rows = cs.read_csv(tmp_path / "runs.csv")
+    assert [r["machine"] for r in rows] == ["", "AMD EPYC"] and rows[0]["seed"] == "1"
 
 
 def model_files(folder, view):
@@ -127,6 +137,7 @@ def test_an_unfinished_run_continues_from_its_checkpoint(tmp_path, spy):
     assert yaml.safe_load((folder / "run.yml").read_text())["setup"]["stop_on_solved"] is True
     first = cs.read_run(folder)
     assert first["status"] == "capped" and first["timesteps"] == 200 and first["resumes"] == 0
+    assert first["machine"] == machine()  # the CPU of its summary: the row says where it ran
     lines = (folder / "scores.csv").read_text().splitlines()
 
     assert cs.launch(setup, 0, tmp_path, caps=cs.Caps(400), **quiet) == "resumed"  # a higher cap: it goes on

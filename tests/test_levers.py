@@ -14,7 +14,7 @@ def test_a_variant_trains_the_base_entry_with_its_overrides(tmp_path, monkeypatc
     def fake_train(setup, **kwargs):
         calls.append((setup, kwargs))
         return {"solved_at": 321, "episodes": 421, "env_steps": 9000, "timesteps": 18000,
-                "gradient_steps": 36000, "wall_clock": 12.5, "best_mean": 0.61}  # fmt: skip
+                "gradient_steps": 36000, "wall_clock": 12.5, "best_mean": 0.61, "machine": "x"}  # fmt: skip
 
     monkeypatch.setattr(levers, "train", fake_train)
     row = levers.run_variant("full-2courts", 3, tmp_path, cap_episodes=50, cap_seconds=7)
@@ -85,3 +85,29 @@ def test_the_table_names_a_callback_lever_by_its_class_and_arguments():
     row = {**row, "variant": "seed-report", "solved_at": ""}  # another entry than the baseline's: named
     line = levers.table([row]).splitlines()[2]
     assert line.startswith("| seed-report | view: independent, entry: ddpg:seed-report | 0/1 | unsolved |")
+
+
+def test_a_row_joins_an_older_levers_csv_under_todays_columns(tmp_path, monkeypatch):
+    old = levers.COLUMNS[: levers.COLUMNS.index("best_mean")]  # the columns before best_mean
+    (tmp_path / "levers.csv").write_text(",".join(old) + "\ncourse,0,888,888,42200,84400,168668,1454.3\n")
+    monkeypatch.setattr(levers, "train", lambda setup, **kw: {"solved_at": 5, "machine": "AMD EPYC, 2 cores"})
+    levers.run_variant("course", 1, tmp_path, 10, 10)
+    rows = list(csv.DictReader(open(tmp_path / "levers.csv")))
+    assert [(r["seed"], r["solved_at"], r["machine"]) for r in rows] == [
+        ("0", "888", ""),
+        ("1", "5", "AMD EPYC, 2 cores"),
+    ]
+    assert rows[0]["wall_clock"] == "1454.3" and list(rows[0]) == list(levers.COLUMNS)
+
+
+def test_runs_of_two_cpus_get_a_row_each_and_a_machine_column():
+    def row(seed, solved_at, machine):
+        return {"variant": "course", "seed": str(seed), "solved_at": str(solved_at), "env_steps": "100",
+                "gradient_steps": "400", "wall_clock": "60", "machine": machine}  # fmt: skip
+
+    rows = [row(0, 800, "Intel Xeon"), row(1, 900, "Intel Xeon"), row(0, 500, "AMD EPYC, 2 cores, torch")]
+    lines = levers.table(rows).splitlines()
+    assert lines[0].startswith("| variant | what it changes | machine | solved |")
+    assert lines[2].startswith("| course | - | Intel Xeon | 2/2 | 850 |")
+    assert lines[3].startswith("| course | - | AMD EPYC | 1/1 | 500 |")
+    assert "machine" not in levers.table(rows[:2]).splitlines()[0]  # one CPU: no column

@@ -108,22 +108,28 @@ def test_a_dead_local_workers_run_is_failed_and_queued_again_on_a_journal(tmp_pa
     dead.wait()
     live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
     host = socket.gethostname()
+    started = storages.process_started(live.pid)
+    assert started is not None
     trials = []
-    for pid in (dead.pid, live.pid):  # a gone process, and a live one
+    # a gone process; a live one; a gone one whose pid the live one got (another start)
+    for pid, start in ((dead.pid, None), (live.pid, started), (live.pid, started - 1)):
         trial = study.ask()
         trial.suggest_categorical("setup", SETUPS), trial.suggest_categorical("seed", [0, 1])
         trial.set_user_attr("worker", f"{host}:{pid}")
+        trial.set_user_attr("worker_started", start)
         trials.append(trial)
     storage = storages.open_storage(str(tmp_path / "journal.log"))
     try:
-        assert storages.fail_dead_workers(study, storage) == {trials[0].number: True}
+        assert storages.fail_dead_workers(study, storage) == {trials[0].number: True, trials[2].number: True}
     finally:
         live.kill()
     states = {t.number: t.state for t in study.get_trials()}
     assert states[trials[0].number] == TrialState.FAIL and states[trials[1].number] == TrialState.RUNNING
-    (retry,) = [t for t in study.get_trials() if t.state == TrialState.WAITING]
-    assert retry.params == study.trials[trials[0].number].params
-    assert ms.progress(study)["waiting"] == {ms._point(retry)}
+    assert states[trials[2].number] == TrialState.FAIL
+    retries = [t for t in study.get_trials() if t.state == TrialState.WAITING]
+    assert [r.params for r in retries] == [study.trials[t.number].params for t in (trials[0], trials[2])]
+    assert all("worker_started" not in r.user_attrs for r in retries)  # the copies are no one's yet
+    assert ms.progress(study)["waiting"] == {ms._point(r) for r in retries}
     assert storages.fail_dead_workers(study, storage) == {}  # once
     reused = study.ask()  # a dead process's trial that names this one's pid, given again (a restart)
     reused.set_user_attr("worker", f"{host}:{os.getpid()}")

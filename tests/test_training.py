@@ -13,6 +13,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from sb3_tennis.callbacks import ActionNoiseCallback, TennisScoreCallback
 from sb3_tennis.config import parse_expression, read_entry, resolve
 from sb3_tennis.plot import read_scores
+from sb3_tennis.run import machine
 from sb3_tennis.train import ENV_IDS, Setup, algorithms, train, zoo_config_path
 from sb3_tennis.train import main as train_main
 from sb3_tennis.wrappers import FrozenPolicy, SelfPlayCallback, TennisSelfPlayEnv, TennisSharedVecEnv
@@ -212,6 +213,8 @@ def test_training_command_writes_every_file_and_resumes(tmp_path, view):
     cols = read_scores(out / "scores.csv")
     assert cols["episode"] == list(range(1, summary["episodes"] + 1))
     assert summary["timesteps"] >= 400
+    assert json.loads((out / "summary.json").read_text()) == summary
+    assert summary["machine"] == machine() and "torch" in summary["machine"]  # where it was measured
     state = json.loads((out / "checkpoint/state.json").read_text())
     resumed = train(Setup(total_timesteps=800), resume=out, progress_bar=False, verbose=0)
     assert resumed["timesteps"] >= 800 and resumed["episodes"] > summary["episodes"]
