@@ -44,6 +44,7 @@ import shutil
 import signal
 import sys
 import tempfile
+import time
 import warnings
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
@@ -82,6 +83,7 @@ from sb3_tennis.train import (
 
 OBJECTIVE = "court-steps-to-solve-v1"  # stored with the study: the objective's definition, versioned
 SEEDS_PER_TRIAL = 2
+SETUP_WAIT = 5.0  # seconds a worker joining a study without a setup waits for its creator's
 DEFAULT_STORAGE = "studies/journal.log"
 NOISE_CALLBACK = "sb3_tennis.callbacks.ActionNoiseCallback"
 
@@ -560,7 +562,11 @@ def open_study(
     pruner: optuna.pruners.BasePruner | None = None,
 ) -> optuna.Study:
     """Create the study, or join it; refuse one made for another setup. The process that creates
-    an entry study (``--space entry``) queues its first trial: the entry as it is."""
+    an entry study (``--space entry``) queues its first trial: the entry as it is.
+
+    Only the process that creates the study records its setup. One that joins a study without a
+    setup and without trials waits ``SETUP_WAIT`` seconds for its creator's (a worker started at the
+    same moment), and then records its own: an empty study that another program made."""
     try:
         study = optuna.create_study(
             storage=storage, study_name=name, direction="minimize", sampler=sampler, pruner=pruner
@@ -569,15 +575,14 @@ def open_study(
     except optuna.exceptions.DuplicatedStudyError:
         study = optuna.load_study(study_name=name, storage=storage, sampler=sampler, pruner=pruner)
         created = False
-    wanted = asdict(setup)
-    has_trials = bool(study.get_trials(deepcopy=False))  # before the attrs: tune.py sets them first
-    stored = study.user_attrs.get("setup")
     if study.direction != optuna.study.StudyDirection.MINIMIZE:
         raise TuneError(
             f"study {name!r} exists and maximises; tune.py's studies minimise: pick another --study-name"
         )
+    wanted = asdict(setup)
+    stored = None if created else wait_for_setup(study)
     if stored is None:
-        if has_trials:
+        if not created and study.get_trials(deepcopy=False):
             raise TuneError(
                 f"study {name!r} exists, with trials, but was not made by tune.py: pick another --study-name"
             )
@@ -591,6 +596,18 @@ def open_study(
         baseline = entry_values(setup.entry or {}, setup.algo)
         study.enqueue_trial(baseline, user_attrs={"baseline": True}, skip_if_exists=True)
     return study
+
+
+def wait_for_setup(study: optuna.Study, seconds: float | None = None) -> dict[str, Any] | None:
+    """The setup a study recorded; for a study without one and without trials, the one its creator
+    records within ``seconds`` (default ``SETUP_WAIT``), if any."""
+    deadline = time.monotonic() + (SETUP_WAIT if seconds is None else seconds)
+    while True:
+        has_trials = bool(study.get_trials(deepcopy=False))  # before the attrs: tune.py sets them first
+        stored = study.user_attrs.get("setup")
+        if stored is not None or has_trials or time.monotonic() >= deadline:
+            return stored
+        time.sleep(0.2)
 
 
 def setup_changes(old: dict[str, Any], new: dict[str, Any]) -> str:
@@ -898,7 +915,12 @@ def tune(argv: list[str] | None = None) -> dict[str, Any]:
         )
     if args.n_trials == 0:  # a report: on the study's own setup, whatever the flags say
         stored = optuna.load_study(study_name=name, storage=storage).user_attrs.get("setup")
-        setup = StudySetup.stored(stored) if stored else setup
+        if stored is None:
+            raise TuneError(
+                f"--n-trials 0 reports on a study of tune.py; study {name!r} records no setup: it was not "
+                "made by tune.py (or is being created now)"
+            )
+        setup = StudySetup.stored(stored)
     study = open_study(storage, name, setup, sampler, pruner)
     if not heartbeat_enabled(storage) and args.n_trials:
         for number, queued in fail_dead_workers(study, storage, args.max_retry).items():

@@ -13,6 +13,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 import uuid
 from pathlib import Path
@@ -387,6 +388,27 @@ def test_a_study_of_another_setup_is_refused_before_training(tmp_path, monkeypat
     assert study.trials == [] and not (tmp_path / "studies" / "s" / "trials").exists()
 
 
+def test_a_worker_joining_a_study_being_created_takes_its_creators_setup(tmp_path, monkeypatch):
+    """Two workers started at once with different settings: the one that did not create the study
+    waits for the creator's setup and is refused, rather than recording its own over it."""
+    storage = storages.open_storage(str(tmp_path / "journal.log"))
+    creators = tuning.StudySetup("shared", "td3", "local", BUDGET)
+    study = optuna.create_study(storage=storage, study_name="s", direction="minimize")  # no setup yet
+    later = threading.Timer(0.5, lambda: study.set_user_attr("setup", dataclasses.asdict(creators)))
+    later.start()
+    try:
+        with pytest.raises(tuning.TuneError, match=r"different setup: view='shared' \(not 'joint'\)"):
+            tuning.open_study(storage, "s", tuning.StudySetup("joint", "td3", "local", BUDGET))
+    finally:
+        later.cancel()
+    assert study.user_attrs["setup"] == dataclasses.asdict(creators)
+    assert tuning.open_study(storage, "s", creators).user_attrs["setup"] == dataclasses.asdict(creators)
+    monkeypatch.setattr(tuning, "SETUP_WAIT", 0.3)  # an empty study of another program: after the wait, ours
+    optuna.create_study(storage=storage, study_name="foreign", direction="minimize")
+    joined = tuning.open_study(storage, "foreign", creators)
+    assert joined.user_attrs["setup"] == dataclasses.asdict(creators)
+
+
 @pytest.mark.slow
 def test_a_diverging_run_is_a_pruned_trial_and_the_study_goes_on(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
@@ -565,6 +587,10 @@ def test_report_only_needs_an_existing_study(tmp_path, monkeypatch):
     ):
         tuning.main(["--study-name", "shared-td3-local-30", "--n-trials", "0", *FAST])  # a typo
     assert optuna.get_all_study_names(storage) == ["shared-td3-local-300"]  # none made by the typo
+    optuna.create_study(storage=storage, study_name="other")  # empty, made by another program
+    with pytest.raises(SystemExit, match=r"study 'other' records no setup: it was not made by tune.py"):
+        tuning.main(["--study-name", "other", "--n-trials", "0", *FAST])
+    assert optuna.load_study(study_name="other", storage=storage).user_attrs == {}  # a report writes nothing
     assert tuning.main(["--n-trials", "0", *FAST])["trials"] == 0  # the study itself: reported
     entry = tuning.project_entry("joint", "maddpg")
     made = tuning.StudySetup("joint", "maddpg", "local", 5000, 3, 60.0, space="entry", entry=entry)
