@@ -502,6 +502,7 @@ def train_seed(
         "timesteps": progress.timesteps,
         "wall_clock": summary["wall_clock"],
         "cost": setup.cost(at_solve if solved_at else None, summary["best_mean"]),
+        "machine": summary["machine"],
     }
 
 

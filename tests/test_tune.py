@@ -29,6 +29,7 @@ from stable_baselines3 import TD3
 from sb3_tennis import storages, tuning, zoo
 from sb3_tennis.callbacks import ActionNoiseCallback, UpdatesPerEpisodeCallback, callback_name
 from sb3_tennis.config import accepted_keys, read_entry, resolve
+from sb3_tennis.run import machine
 from sb3_tennis.score import ScoreTracker
 from sb3_tennis.train import ENV_IDS, VIEWS, Interrupted, algorithms, make_env
 from sb3_tennis.train import main as train_main
@@ -109,6 +110,7 @@ def test_tiny_study_reports_its_objective_writes_plots_and_export(tiny_study):
             costs.append(cost_from_scores(scores, BUDGET / 2))
             assert run["cost"] == pytest.approx(costs[-1])
             assert run["episodes"] == len(scores.read_text().splitlines()) - 1 > 0
+            assert run["machine"] == machine()  # a run's court steps are those of its CPU
             # the budget, to SB3's rollout of train_freq VecEnv steps
             assert BUDGET <= run["timesteps"] < BUDGET + rows * t.params["train_freq"]
         assert t.value == pytest.approx(np.mean(costs)) and t.value > BUDGET / 2  # unsolved: above the budget
