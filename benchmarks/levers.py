@@ -105,6 +105,14 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "course-episode200-tau005": course(callback=EPISODE200, tau=0.005),
     "course-episode200-lr1e3": course(callback=EPISODE200, learning_rate=1e-3),
     "course-episode200-b64": course(callback=EPISODE200, batch_size=64),
+    # levers of the default (course-episode200-tau005): the noise fades out (sigma, and with it the
+    # course noise's drift, linearly to 0 over 20,000 or 10,000 court steps: 2 timesteps each)
+    "course-episode200-tau005-decay40k": course(
+        callback=[*noise(**COURSE_NOISE, final_sigma=0.0, decay_steps=40_000), per_episode(200)], tau=0.005
+    ),
+    "course-episode200-tau005-decay20k": course(
+        callback=[*noise(**COURSE_NOISE, final_sigma=0.0, decay_steps=20_000), per_episode(200)], tau=0.005
+    ),
     # a lever of the default (course-episode200-tau005) for wall-clock: half the gradient steps an
     # episode, the targets moving as far per episode (tau 0.01)
     "course-episode100-tau01": course(callback=[*noise(**COURSE_NOISE), per_episode(100)], tau=0.01),
