@@ -3,6 +3,7 @@
     python benchmarks/levers.py --list
     python benchmarks/levers.py utd4-1court --seed 0          # one variant, one seed
     python benchmarks/levers.py --report                      # the ablation table of every run so far
+    python benchmarks/levers.py --rank course-episode200-tau005 course-episode200-tau005-decay40k
 
 A variant is the base entry (``zoo_configs/ddpg.yml``, the shared view's) with some keys replaced
 (``VARIANTS``; ``view``, ``algo`` and ``obs`` pick the setup, default shared, ddpg and local, and
@@ -284,6 +285,28 @@ def table(rows: list[dict[str, str]]) -> str:
     return header + "".join(lines)
 
 
+def rank(rows: list[dict[str, str]], variants: list[str], reps: int | None = None) -> str:
+    """The comparison's ranking (``benchmarks.stats``: rliable's IQM of court steps to solve with
+    bootstrap intervals, the probability of improvement) of the given variants' runs."""
+    from benchmarks import stats
+
+    missing = [v for v in variants if not any(r["variant"] == v for r in rows)]
+    if len(variants) < 2 or missing:
+        without = f" ({', '.join(missing)}: no runs in levers.csv)" if missing else ""
+        raise ValueError(f"--rank takes two or more variants with runs; got {variants}{without}")
+    runs = [
+        {
+            "setup": r["variant"],
+            "solved": bool(r["solved_at"]),
+            "env_steps_to_solve": float(r["env_steps"]) if r["solved_at"] else None,
+            "env_steps": float(r["env_steps"]),
+        }
+        for r in rows
+        if r["variant"] in variants
+    ]
+    return stats.markdown(stats.ranking(runs, variants, reps))
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -295,6 +318,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--cap-seconds", type=float, default=900)
     parser.add_argument("--list", action="store_true")
     parser.add_argument("--report", action="store_true")
+    parser.add_argument(
+        "--rank", action="store_true", help="rank the variants given by court steps to solve (rliable)"
+    )
     args = parser.parse_args(argv)
     if args.list:
         for name, overrides in VARIANTS.items():
@@ -302,6 +328,12 @@ def main(argv: list[str] | None = None) -> None:
         return
     if args.report:
         print(table(read_csv(Path(args.out, "levers.csv"))), end="")
+        return
+    if args.rank:
+        try:
+            print(rank(read_csv(Path(args.out, "levers.csv")), args.variants), end="")
+        except ValueError as e:
+            sys.exit(f"error: {e}")
         return
     try:
         done = done_runs(args.out)

@@ -111,3 +111,18 @@ def test_runs_of_two_cpus_get_a_row_each_and_a_machine_column():
     assert lines[2].startswith("| course | - | Intel Xeon | 2/2 | 850 |")
     assert lines[3].startswith("| course | - | AMD EPYC | 1/1 | 500 |")
     assert "machine" not in levers.table(rows[:2]).splitlines()[0]  # one CPU: no column
+
+
+def test_rank_orders_variants_by_court_steps_with_rliables_intervals():
+    def row(variant, seed, steps, solved=True):
+        solved_at = "100" if solved else ""
+        return {"variant": variant, "seed": str(seed), "solved_at": solved_at, "env_steps": str(steps)}
+
+    rows = [row("slow", s, 40_000 + 1000 * s) for s in range(4)] + [row("slow", 4, 90_000, solved=False)]
+    rows += [row("fast", s, 10_000 + 1000 * s) for s in range(5)] + [row("other", 0, 5)]
+    text = levers.rank(rows, ["slow", "fast"], reps=200)
+    assert "| 1 | fast | 5 |" in text and "| 2 | slow | 5 |" in text  # "other" is not asked for
+    assert "unsolved runs count as 90.0k" in text
+    assert "| fast | slow | 1.00 (1.00-1.00) | yes |" in text  # every fast run beats every slow one
+    with pytest.raises(ValueError, match=r"variants with runs; got \['fast', 'nope'\] \(nope: no runs"):
+        levers.rank(rows, ["fast", "nope"])
