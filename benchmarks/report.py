@@ -4,6 +4,7 @@ to (docs/benchmark.md, between its markers). ``benchmarks/compare_setups.py`` is
 
 from __future__ import annotations
 
+import collections
 import csv
 import io
 import math
@@ -226,6 +227,10 @@ def totals(rows: list[dict[str, Any]]) -> str:
     text += f"; {hours:.1f} hours of training in all (each run's training loop, summed)"
     resumed = [f"{r['setup']} seed {r['seed']}" for r in rows if r["resumes"]]
     text += f"; resumed from a checkpoint: {', '.join(resumed)}." if resumed else "; none resumed."
+    cpus = collections.Counter((r.get("machine") or "").split(",")[0] or "not recorded" for r in rows)
+    if len(cpus) > 1 or "not recorded" not in cpus:
+        shown = ", ".join(f"{cpu}: {n}" for cpu, n in cpus.items())
+        text += f" Machines (where each run's last session ran): {shown}."
     seeds = {s.name: sum(r["setup"] == s.name for r in rows) for s in SETUPS}
     if short := [f"{name}: {n}" for name, n in seeds.items() if n < len(DEFAULT_SEEDS)]:
         text += f" Setups with fewer than {len(DEFAULT_SEEDS)} seeds: {', '.join(short)}."

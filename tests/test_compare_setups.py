@@ -337,6 +337,7 @@ def test_publish_replaces_the_readme_table_and_keeps_the_rest(tmp_path, monkeypa
     monkeypatch.setattr(stats, "POI_REPS", 100)
     rows = [{**dict.fromkeys(cs.CSV_COLUMNS), **r, "wall_clock_s": 360.0} for r in synthetic_rows(tmp_path)]
     rows[1]["resumes"] = 2
+    rows[0]["machine"] = rows[1]["machine"] = "AMD EPYC, 2 cores, torch 2.13.0+cpu AVX2"
     readme = tmp_path / "README.md"
     old = f"{cs.PUBLISH_BEGIN}\n| old | table |\n{cs.PUBLISH_END}"
     readme.write_text(f"# before\n\n{old}\n\n## after\n")
@@ -348,6 +349,7 @@ def test_publish_replaces_the_readme_table_and_keeps_the_rest(tmp_path, monkeypa
     assert line.startswith("10 runs: 7 solved, 3 capped; 1.0 hours of training")
     assert "maddpg: 0" in line and "joint-td3:" not in line and "shared-ddpg:" not in line
     assert "resumed from a checkpoint: shared-ddpg seed 1." in line
+    assert "Machines (where each run's last session ran): AMD EPYC: 2, not recorded: 8." in line
     table = cs.parse_markdown_table(block[block.index("|") : block.index("Court steps to solve")])
     assert {r["setup"]: r["solved"] for r in table} == {"joint-td3": "2/5", "shared-ddpg": "5/5"}
     assert (tmp_path / "docs" / "benchmark" / "summary.md").read_text() in text
