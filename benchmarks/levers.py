@@ -111,6 +111,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "course-episode200-tau005-decay40k": course(
         callback=[*noise(**COURSE_NOISE, final_sigma=0.0, decay_steps=40_000), per_episode(200)], tau=0.005
     ),
+    # ... and with half the batch (64): noisier gradients, a cheaper gradient step
+    "course-episode200-tau005-b64": course(callback=EPISODE200, tau=0.005, batch_size=64),
     "course-episode200-tau005-decay20k": course(
         callback=[*noise(**COURSE_NOISE, final_sigma=0.0, decay_steps=20_000), per_episode(200)], tau=0.005
     ),
