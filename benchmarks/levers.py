@@ -33,7 +33,7 @@ if str(ROOT) not in sys.path:  # run as a script: benchmarks/ is then not import
 from benchmarks.matrix import SEED_REPORT_EPISODES  # noqa: E402
 from benchmarks.report import _median_with_unsolved, _num, read_csv  # noqa: E402
 from sb3_tennis.config import read_entry  # noqa: E402
-from sb3_tennis.run import atomic_write  # noqa: E402
+from sb3_tennis.run import atomic_write, cpu_of  # noqa: E402
 from sb3_tennis.train import Setup, train, zoo_config_path  # noqa: E402
 
 DEFAULT_OUT = ROOT / "benchmarks" / "results-levers"
@@ -248,7 +248,7 @@ def describe(value: Any) -> Any:
 
 def cpu(row: dict[str, str]) -> str:
     """The CPU of a row's ``machine`` (``"AMD EPYC"``), "" where it was not recorded."""
-    return (row.get("machine") or "").split(",")[0]
+    return cpu_of(row.get("machine"))
 
 
 def table(rows: list[dict[str, str]]) -> str:

@@ -26,6 +26,7 @@ from benchmarks.matrix import (
     collect,
 )
 from sb3_tennis.plot import read_scores
+from sb3_tennis.run import cpu_of
 from sb3_tennis.score import SOLVED_MEAN, ScoreTracker
 
 
@@ -227,7 +228,7 @@ def totals(rows: list[dict[str, Any]]) -> str:
     text += f"; {hours:.1f} hours of training in all (each run's training loop, summed)"
     resumed = [f"{r['setup']} seed {r['seed']}" for r in rows if r["resumes"]]
     text += f"; resumed from a checkpoint: {', '.join(resumed)}." if resumed else "; none resumed."
-    cpus = collections.Counter((r.get("machine") or "").split(",")[0] or "not recorded" for r in rows)
+    cpus = collections.Counter(cpu_of(r.get("machine")) or "not recorded" for r in rows)
     if len(cpus) > 1 or "not recorded" not in cpus:
         shown = ", ".join(f"{cpu}: {n}" for cpu, n in cpus.items())
         text += f" Machines (where each run's last session ran): {shown}."

@@ -66,6 +66,11 @@ def machine() -> str:
     return f"{name}, {os.cpu_count()} cores, torch {torch.__version__} {capability}"
 
 
+def cpu_of(machine_name: str | None) -> str:
+    """The CPU of a :func:`machine` string (``"AMD EPYC"``); "" for none recorded."""
+    return (machine_name or "").split(",")[0]
+
+
 # --- writing files -------------------------------------------------------------------------------
 def fsync_dir(folder: Path) -> None:
     """Make a folder's entries (a rename, a new file) durable."""
