@@ -20,9 +20,13 @@ Objective (minimised): the court steps to solve (the trailing 100-episode mean r
 mean over the trial's seeds. A seed that does not solve within the budget costs more than any that
 does: ``B * (2 - best / 0.5)``, ``B`` the budget in court steps (``--n-timesteps`` over the rows
 of a court step: 2 on the shared view, else 1) and ``best`` its best trailing mean (clipped to
-[0, 0.5]); so among unsolved trials, the one that got closer ranks higher. After each seed the trial
-reports the mean so far to the pruner, which may stop it; a run whose actions, scores or weights
-become NaN is pruned too.
+[0, 0.5]); so among unsolved trials, the one that got closer ranks higher. The trial reports to
+the pruner ``--reports-per-seed`` times a seed (default 4 for a new study; a study keeps its own):
+at each fraction of a seed's budget, the mean over its seeds so far with the seed in progress
+costing what it would if it stopped there unsolved, and at the seed's end the mean of the finished
+seeds (a seed that stopped early, solved or at its wall-clock cap, fills its remaining reports with
+its final cost). The pruner may stop the trial at any report; a run whose actions, scores or
+weights become NaN is pruned too.
 
 Storage: by default the Optuna journal file ``studies/journal.log`` (no server; several local
 processes may share it; it has no heartbeats, so a worker starting on it fails and queues again the
@@ -47,7 +51,7 @@ import tempfile
 import time
 import warnings
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -84,6 +88,7 @@ from sb3_tennis.train import (
 OBJECTIVE = "court-steps-to-solve-v1"  # stored with the study: the objective's definition, versioned
 SEEDS_PER_TRIAL = 2
 SETUP_WAIT = 5.0  # seconds a worker joining a study without a setup waits for its creator's
+REPORTS_PER_SEED = 4  # a new study's reports to the pruner per seed of a trial (an older study's: 1)
 DEFAULT_STORAGE = "studies/journal.log"
 NOISE_CALLBACK = "sb3_tennis.callbacks.ActionNoiseCallback"
 
@@ -347,12 +352,18 @@ class Diverged(optuna.TrialPruned):
 
 class TrialProgress:
     """One run of a trial as its training goes: the episodes' scores, the timesteps, the model
-    (for the check of its weights)."""
+    (for the check of its weights). ``on_checkpoint(j, tracker)`` is called when the timesteps
+    reach the ``j``-th of ``checkpoints`` (``passed`` of them so far)."""
 
-    def __init__(self) -> None:
+    def __init__(
+        self,
+        checkpoints: tuple[int, ...] = (),
+        on_checkpoint: Callable[[int, ScoreTracker], None] | None = None,
+    ) -> None:
         self.tracker = ScoreTracker()
         self.timesteps = 0
         self.model: Any = None
+        self.checkpoints, self.on_checkpoint, self.passed = checkpoints, on_checkpoint, 0
 
     def check_weights(self) -> None:
         if self.model is None:
@@ -384,6 +395,10 @@ class TrialReportCallback(BaseCallback):
                 if not math.isfinite(score):
                     raise Diverged(f"diverged: episode score {score}")
                 p.tracker.add(score)
+        while p.passed < len(p.checkpoints) and p.timesteps >= p.checkpoints[p.passed]:
+            p.passed += 1
+            if p.on_checkpoint is not None:
+                p.on_checkpoint(p.passed, p.tracker)  # may raise optuna.TrialPruned
         return True
 
 
@@ -400,6 +415,7 @@ class StudySetup:
     objective: str = OBJECTIVE
     space: str = "wide"  # SPACES: the algorithm's wide space, or the levers of the view's entry
     entry: dict[str, Any] | None = None  # --space entry: the zoo entry searched around, as it was
+    reports_per_seed: int = 1  # reports to the pruner per seed (1: at its end only, as older studies)
 
     @classmethod
     def stored(cls, record: dict[str, Any]) -> StudySetup:
@@ -418,6 +434,11 @@ class StudySetup:
         best = min(max(best_mean or 0.0, 0.0), SOLVED_MEAN)
         return self.budget_court_steps() * (2.0 - best / SOLVED_MEAN)
 
+    def checkpoints(self) -> tuple[int, ...]:
+        """The timesteps of a seed's reports before its end: ``j / reports_per_seed`` of the budget."""
+        r = self.reports_per_seed
+        return tuple(math.ceil(j * self.n_timesteps / r) for j in range(1, r))
+
 
 def run_trial(trial: optuna.Trial, setup: StudySetup, seed: int, folder: Path) -> float:
     """Train the trial's entry through the training command; the objective's value."""
@@ -431,30 +452,43 @@ def run_trial(trial: optuna.Trial, setup: StudySetup, seed: int, folder: Path) -
     header = f"# tune.py trial {trial.number}. Train: {train_it} --config {config}\n"
     config.write_text(header + yaml.safe_dump({ENV_IDS[setup.view]: entry}, sort_keys=False))
 
-    runs = []
+    def prune(why: str) -> None:
+        trial.set_user_attr("pruned", why)
+        raise optuna.TrialPruned(why)
+
+    runs: list[dict[str, Any]] = []
+    r = setup.reports_per_seed  # seed k's reports are steps k * r + 1 ... (k + 1) * r
     for k in range(setup.seeds):
-        run = train_seed(trial, setup, seed + k, config, trials / f"{trial.number}-seed{seed + k}.csv")
-        runs.append(run)
+
+        def within(j: int, tracker: ScoreTracker, k: int = k) -> None:
+            """At j / r of seed k's budget: the mean with this seed unsolved so far."""
+            best = tracker.best_mean if tracker.episodes else None
+            value = float(np.mean([*(x["cost"] for x in runs), setup.cost(None, best)]))
+            trial.report(value, k * r + j)
+            if trial.should_prune():
+                prune(f"pruned at {j}/{r} of seed {k + 1}/{setup.seeds} (mean so far {value:,.0f})")
+
+        progress = TrialProgress(setup.checkpoints(), within)
+        scores = trials / f"{trial.number}-seed{seed + k}.csv"
+        runs.append(train_seed(trial, setup, seed + k, config, scores, progress))
         trial.set_user_attr("runs", runs)
-        value = float(np.mean([r["cost"] for r in runs]))
-        trial.report(value, k + 1)
+        value = float(np.mean([x["cost"] for x in runs]))
+        for step in range(k * r + progress.passed + 1, (k + 1) * r + 1):  # the seed's end, and the
+            trial.report(value, step)  # reports it stopped before (solved, or its wall-clock cap)
         if k + 1 < setup.seeds and trial.should_prune():
-            trial.set_user_attr(
-                "pruned", f"pruned after seed {k + 1}/{setup.seeds} (mean so far {value:,.0f})"
-            )
-            raise optuna.TrialPruned(trial.user_attrs["pruned"])
+            prune(f"pruned after seed {k + 1}/{setup.seeds} (mean so far {value:,.0f})")
     trial.set_user_attr("solved", sum(r["solved_at"] is not None for r in runs))
     return value
 
 
 def train_seed(
-    trial: optuna.Trial, setup: StudySetup, seed: int, config: Path, scores: Path
+    trial: optuna.Trial, setup: StudySetup, seed: int, config: Path, scores: Path, progress: TrialProgress
 ) -> dict[str, Any]:
-    """One seed of a trial: train the entry through the training command; what the objective needs."""
+    """One seed of a trial: train the entry through the training command, its ``progress`` fed as
+    it goes; what the objective needs."""
     from sb3_tennis.plot import read_scores
     from sb3_tennis.train import train
 
-    progress = TrialProgress()
     run_dir = Path(tempfile.mkdtemp(prefix=f"{trial.number}-run-", dir=scores.parent))
     try:
         summary = train(
@@ -538,15 +572,19 @@ def make_sampler(name: str, seed: int | None, n_startup_trials: int) -> optuna.s
     }[name]()
 
 
-def make_pruner(name: str, n_startup_trials: int, seeds: int = SEEDS_PER_TRIAL) -> optuna.pruners.BasePruner:
-    """The pruner, on the trial's mean cost after each of its ``seeds`` seeds."""
-    if name not in PRUNERS:
-        raise TuneError(f"unknown pruner {name!r}; expected one of {list(PRUNERS)}")
+def make_pruner(name: str, n_startup_trials: int, steps: int = SEEDS_PER_TRIAL) -> optuna.pruners.BasePruner:
+    """The pruner, on the trial's ``steps`` reports (seeds x reports per seed)."""
+    check_pruner(name)
     if name == "median":
         return optuna.pruners.MedianPruner(n_startup_trials, n_warmup_steps=0)
     if name == "hyperband":
-        return optuna.pruners.HyperbandPruner(min_resource=1, max_resource=max(seeds, 2), reduction_factor=2)
+        return optuna.pruners.HyperbandPruner(min_resource=1, max_resource=max(steps, 2), reduction_factor=2)
     return optuna.pruners.NopPruner()
+
+
+def check_pruner(name: str) -> None:
+    if name not in PRUNERS:
+        raise TuneError(f"unknown pruner {name!r}; expected one of {list(PRUNERS)}")
 
 
 def sampler_seed(seed: int) -> int:
@@ -630,13 +668,14 @@ def setup_changes(old: dict[str, Any], new: dict[str, Any]) -> str:
 # --- output -------------------------------------------------------------------------------------
 
 
-def trial_line(trial: optuna.trial.FrozenTrial) -> str:
+def trial_line(trial: optuna.trial.FrozenTrial, reports_per_seed: int = 1) -> str:
     state = trial.state.name
     if trial.state == optuna.trial.TrialState.COMPLETE:
         value = f"value {trial.value:,.0f}"
     elif trial.intermediate_values:
         step = max(trial.intermediate_values)
-        value = f"after seed {step}: {trial.intermediate_values[step]:,.0f}"
+        at = f"seed {step}" if reports_per_seed == 1 else f"{step / reports_per_seed:g} seeds"
+        value = f"after {at}: {trial.intermediate_values[step]:,.0f}"
     else:
         value = "no value"
     seconds = trial.duration.total_seconds() if trial.duration else float("nan")
@@ -804,6 +843,13 @@ def parser() -> argparse.ArgumentParser:
         "--max-minutes", type=float, default=None, help="training minutes per run of a trial (default: none)"
     )
     p.add_argument(
+        "--reports-per-seed",
+        type=int,
+        default=None,
+        help=f"reports to the pruner per seed of a trial, at equal fractions of its budget (default: the "
+        f"study's own; {REPORTS_PER_SEED} for a new study)",
+    )
+    p.add_argument(
         "--storage",
         default=DEFAULT_STORAGE,
         help=f"journal file path or database URL (default {DEFAULT_STORAGE})",
@@ -864,13 +910,14 @@ def check_args(args: argparse.Namespace) -> StudySetup:
             f"(sb3_tennis.tuning.SAMPLE_PARAMS has {list(SAMPLE_PARAMS)})"
         )
     Setup(args.view, args.algo, args.obs, args.seed).check()
+    check_pruner(args.pruner)  # made once the study's reports per seed are known
     for flag in ("n_trials", "n_startup_trials", "max_retry"):
         if getattr(args, flag) < 0:
             raise TuneError(f"--{flag.replace('_', '-')} {getattr(args, flag)}: must be >= 0")
     for flag in ("n_timesteps", "heartbeat_interval", "seeds_per_trial"):
         if getattr(args, flag) <= 0:
             raise TuneError(f"--{flag.replace('_', '-')} {getattr(args, flag)}: must be > 0")
-    for flag in ("grace_period", "max_minutes"):
+    for flag in ("grace_period", "max_minutes", "reports_per_seed"):
         if getattr(args, flag) is not None and getattr(args, flag) <= 0:
             raise TuneError(f"--{flag.replace('_', '-')} {getattr(args, flag)}: must be > 0")
     name = args.study_name
@@ -894,7 +941,7 @@ def check_args(args: argparse.Namespace) -> StudySetup:
     max_seconds = None if args.max_minutes is None else 60.0 * args.max_minutes
     return StudySetup(
         args.view, args.algo, args.obs, args.n_timesteps, args.seeds_per_trial, max_seconds,
-        space=args.space, entry=entry,
+        space=args.space, entry=entry, reports_per_seed=args.reports_per_seed or REPORTS_PER_SEED,
     )  # fmt: skip
 
 
@@ -903,25 +950,28 @@ def tune(argv: list[str] | None = None) -> dict[str, Any]:
     args = parser().parse_args(argv)
     setup = check_args(args)
     sampler = make_sampler(args.sampler, sampler_seed(args.seed), args.n_startup_trials)
-    pruner = make_pruner(args.pruner, args.n_startup_trials, setup.seeds)
     suffix = "-entry" if setup.space == "entry" else ""
     name = args.study_name or f"{setup.view}-{setup.algo}-{setup.obs}-{setup.n_timesteps}{suffix}"
     if args.n_trials == 0 and (file := storage_file(args.storage)) is not None and not file.is_file():
         raise TuneError(f"--n-trials 0 reports on an existing study; storage {args.storage!r} does not exist")
     storage = open_storage(args.storage, args.heartbeat_interval, args.grace_period, args.max_retry)
-    if args.n_trials == 0 and name not in (names := optuna.get_all_study_names(storage)):
+    exists = name in (names := optuna.get_all_study_names(storage))
+    if args.n_trials == 0 and not exists:
         raise TuneError(
             f"--n-trials 0 reports on an existing study; {shown_storage(args.storage)} has no study "
             f"{name!r}; it has {sorted(names)}"
         )
+    stored = optuna.load_study(study_name=name, storage=storage).user_attrs.get("setup") if exists else None
     if args.n_trials == 0:  # a report: on the study's own setup, whatever the flags say
-        stored = optuna.load_study(study_name=name, storage=storage).user_attrs.get("setup")
         if stored is None:
             raise TuneError(
                 f"--n-trials 0 reports on a study of tune.py; study {name!r} records no setup: it was not "
                 "made by tune.py (or is being created now)"
             )
         setup = StudySetup.stored(stored)
+    elif args.reports_per_seed is None and stored is not None:  # the study's own (an older one's: 1)
+        setup = replace(setup, reports_per_seed=StudySetup.stored(stored).reports_per_seed)
+    pruner = make_pruner(args.pruner, args.n_startup_trials, setup.seeds * setup.reports_per_seed)
     study = open_study(storage, name, setup, sampler, pruner)
     if not heartbeat_enabled(storage) and args.n_trials:
         for number, queued in fail_dead_workers(study, storage, args.max_retry).items():
@@ -941,7 +991,7 @@ def tune(argv: list[str] | None = None) -> dict[str, Any]:
         ran.append(trial.number)
         from tqdm.auto import tqdm
 
-        tqdm.write(trial_line(trial), file=sys.stdout)
+        tqdm.write(trial_line(trial, setup.reports_per_seed), file=sys.stdout)
         sys.stdout.flush()
 
     interrupted: str | None = None  # the signal that stopped the study

@@ -94,13 +94,14 @@ def test_tiny_study_reports_its_objective_writes_plots_and_export(tiny_study):
         "objective": tuning.OBJECTIVE,
         "space": "wide",
         "entry": None,
+        "reports_per_seed": 4,
     }
     trials = study.get_trials()
     assert [t.state for t in trials] == [TrialState.COMPLETE] * 2
     for t in trials:
-        # reported after each seed; the value is the last report, the mean of the seeds' costs
-        assert sorted(t.intermediate_values) == [1, 2]
-        assert t.value == pytest.approx(t.intermediate_values[2])
+        # 4 reports a seed; the value is the last report, the mean of the seeds' costs
+        assert sorted(t.intermediate_values) == list(range(1, 9))
+        assert t.value == pytest.approx(t.intermediate_values[8])
         runs = t.user_attrs["runs"]
         assert [r["seed"] for r in runs] == [0, 1]
         rows = 2 * t.params["n_courts"]
@@ -349,6 +350,7 @@ def test_an_entry_study_starts_with_the_entry_as_it_is_once(tmp_path, monkeypatc
             "unknown pruner 'sometimes'; expected one of ['median', 'hyperband', 'none']",
         ),
         (["--n-timesteps", "0"], "--n-timesteps 0: must be > 0"),
+        (["--reports-per-seed", "0"], "--reports-per-seed 0: must be > 0"),
         (["--seed", "-1"], "seed -1: expected an integer >= 0"),
         (["--storage", "foo://host/db"], "storage URL 'foo://host/db': unsupported scheme 'foo'"),
         (["--storage", "postgresql://u@host:port/db"], "malformed storage URL 'postgresql://u@host:port/db'"),
@@ -432,13 +434,65 @@ def test_a_diverging_run_is_a_pruned_trial_and_the_study_goes_on(tmp_path, monke
 def test_the_pruner_stops_a_trial_after_its_first_seed(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(
-        tuning, "make_pruner", lambda name, n, seeds: optuna.pruners.ThresholdPruner(upper=1.0)
+        tuning, "make_pruner", lambda name, n, steps: optuna.pruners.ThresholdPruner(upper=1.0)
     )
-    summary = tuning.main(["--n-trials", "1", "--no-progress-bar", *FAST])
+    summary = tuning.main(["--n-trials", "1", "--reports-per-seed", "1", "--no-progress-bar", *FAST])
     (trial,) = load(tmp_path, summary).trials
     assert trial.state == TrialState.PRUNED and list(trial.intermediate_values) == [1]
     assert [r["seed"] for r in trial.user_attrs["runs"]] == [0]  # the second seed never trained
     assert trial.user_attrs["pruned"].startswith("pruned after seed 1/2")
+
+
+def test_the_pruner_stops_a_trial_within_its_first_seed(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(
+        tuning, "make_pruner", lambda name, n, steps: optuna.pruners.ThresholdPruner(upper=1.0)
+    )
+    budget = 2000  # timesteps: 1,000 court steps, episodes of every court by the first report
+    summary = tuning.main(["--n-trials", "1", "--n-timesteps", str(budget), "--no-progress-bar"])
+    assert summary["setup"]["reports_per_seed"] == tuning.REPORTS_PER_SEED == 4  # a new study's
+    (trial,) = load(tmp_path, summary).trials
+    assert trial.state == TrialState.PRUNED and list(trial.intermediate_values) == [1]
+    # the unsolved seed at a quarter of its budget costs what it would if it ended there
+    assert trial.intermediate_values[1] >= tuning.StudySetup("shared", "td3", "local", budget).cost(None, 0.5)
+    assert trial.user_attrs["pruned"].startswith("pruned at 1/4 of seed 1/2")
+    assert "runs" not in trial.user_attrs  # no seed finished
+    with open(tmp_path / "studies" / summary["study"] / "trials" / "0-seed0.csv", newline="") as f:
+        steps = [int(r["steps"]) for r in csv.DictReader(f)]
+    assert steps and steps[-1] <= budget / 4 / 2  # it stopped at a quarter (2 rows a court step)
+
+
+def test_reports_within_a_seed_and_those_a_seed_stopped_before(tmp_path, monkeypatch):
+    """Reports k * 4 + j: at j / 4 of seed k's budget the mean with the seed unsolved so far; at
+    its end the mean of the finished seeds, which also fills the reports a seed solved before."""
+    monkeypatch.chdir(tmp_path)
+    setup = tuning.StudySetup("shared", "td3", "local", 1000, seeds=2, reports_per_seed=4)
+    assert setup.checkpoints() == (250, 500, 750)
+
+    def fake_seed(trial, setup, seed, config, scores, progress):
+        bests = {0: [0.0, 0.1, 0.2], 1: [0.3]}[seed]  # seed 1 solves before its second report
+        for best in bests:
+            progress.tracker = ScoreTracker()
+            for _ in range(100):
+                progress.tracker.add(best)
+            progress.timesteps = setup.checkpoints()[progress.passed]
+            progress.passed += 1
+            progress.on_checkpoint(progress.passed, progress.tracker)
+        cost = setup.cost(None, 0.25) if seed == 0 else 300.0
+        return {"seed": seed, "solved_at": None if seed == 0 else 150, "cost": cost, "wall_clock": 1.0}
+
+    monkeypatch.setattr(tuning, "train_seed", fake_seed)
+    storage = storages.open_storage(tuning.DEFAULT_STORAGE)
+    study = tuning.open_study(storage, "reports", setup)
+    study.optimize(lambda t: tuning.run_trial(t, setup, 0, tmp_path), n_trials=1)
+    (trial,) = study.trials
+    b = setup.budget_court_steps()
+    first = b * 1.5
+    assert trial.intermediate_values == pytest.approx({
+        1: 2 * b, 2: b * 1.8, 3: b * 1.6, 4: first,  # seed 0: unsolved so far, then its end
+        5: (first + b * 1.4) / 2, 6: (first + 300) / 2, 7: (first + 300) / 2, 8: (first + 300) / 2,
+    })  # fmt: skip
+    assert trial.value == pytest.approx((first + 300) / 2)
 
 
 def test_the_objective_ranks_solved_seeds_by_court_steps_and_unsolved_ones_by_their_best_mean():
@@ -620,6 +674,22 @@ def test_a_study_of_an_older_tune_py_is_joined_and_a_changed_entry_refused(tmp_p
     assert [t.state for t in optuna.load_study(study_name="e", storage=storage).trials] == [
         TrialState.WAITING
     ]
+
+
+def test_a_study_keeps_its_reports_per_seed_and_an_older_one_reports_once_a_seed(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    storage = storages.open_storage(tuning.DEFAULT_STORAGE)
+    old = optuna.create_study(storage=storage, study_name="old", direction="minimize")
+    setup = dataclasses.asdict(tuning.StudySetup("shared", "td3", "local", BUDGET, seeds=1))
+    old.set_user_attr("setup", {k: v for k, v in setup.items() if k != "reports_per_seed"})
+    argv = ["--study-name", "old", "--n-trials", "1", "--pruner", "none", *FAST, *ONE_SEED]
+    summary = tuning.main(argv)  # no flag: the study's own, 1 for a study older than the option
+    assert summary["setup"]["reports_per_seed"] == 1
+    (trial,) = optuna.load_study(study_name="old", storage=storage).trials
+    assert list(trial.intermediate_values) == [1]
+    with pytest.raises(SystemExit) as e:
+        tuning.main([*argv, "--reports-per-seed", "4"])
+    assert "reports_per_seed=1 (not 4)" in str(e.value.code)
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
