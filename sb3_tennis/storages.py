@@ -135,8 +135,10 @@ def retry_trial(study: optuna.Study, trial: optuna.trial.FrozenTrial, max_retry:
     """Queue a copy of a FAIL trial (its parameters, its user attributes but what its run recorded,
     ``RUN_ATTRS``), as Optuna's ``RetryHeartbeatStaleTrialCallback`` does: the copy's
     ``system_attrs["failed_trial"]`` is the first trial of the series, ``"retry_history"`` the
-    series. False (nothing queued) once the series has ``max_retry`` retries."""
-    system_attrs: dict[str, Any] = {"failed_trial": trial.number, "retry_history": [], **trial.system_attrs}
+    series. False (nothing queued) once the series has ``max_retry`` retries. The Hyperband
+    pruner's records of the rungs the failed trial passed are not copied: the copy passes its own."""
+    kept = {k: v for k, v in trial.system_attrs.items() if not k.startswith("completed_rung_")}
+    system_attrs: dict[str, Any] = {"failed_trial": trial.number, "retry_history": [], **kept}
     system_attrs["retry_history"] = [*system_attrs["retry_history"], trial.number]
     if max_retry is not None and len(system_attrs["retry_history"]) > max_retry:
         return False

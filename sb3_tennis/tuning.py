@@ -21,12 +21,14 @@ mean over the trial's seeds. A seed that does not solve within the budget costs 
 does: ``B * (2 - best / 0.5)``, ``B`` the budget in court steps (``--n-timesteps`` over the rows
 of a court step: 2 on the shared view, else 1) and ``best`` its best trailing mean (clipped to
 [0, 0.5]); so among unsolved trials, the one that got closer ranks higher. The trial reports to
-the pruner ``--reports-per-seed`` times a seed (default 4 for a new study; a study keeps its own):
-at each fraction of a seed's budget, the mean over its seeds so far with the seed in progress
-costing what it would if it stopped there unsolved, and at the seed's end the mean of the finished
-seeds (a seed that stopped early, solved or at its wall-clock cap, fills its remaining reports with
-its final cost). The pruner may stop the trial at any report; a run whose actions, scores or
-weights become NaN is pruned too.
+the pruner ``--reports-per-seed`` times a seed (default 4 for a new study; a study keeps its own),
+at each fraction of a seed's budget (or of its ``--max-minutes``, whichever comes first): the mean
+over all its seeds, a finished seed at its cost, the seed in progress at what it would cost if it
+stopped there unsolved and a seed not yet started at the most a seed can cost (``2 B``). These
+values only fall, and the last is the objective. A seed that stops early (solved, or at its
+wall-clock cap) makes its remaining reports at its end. With one report a seed (a study made before
+the option) the trial reports the mean of its finished seeds after each. The pruner may stop the
+trial at a report; a run whose actions, scores or weights become NaN is pruned too.
 
 Storage: by default the Optuna journal file ``studies/journal.log`` (no server; several local
 processes may share it; it has no heartbeats, so a worker starting on it fails and queues again the
@@ -352,18 +354,27 @@ class Diverged(optuna.TrialPruned):
 
 class TrialProgress:
     """One run of a trial as its training goes: the episodes' scores, the timesteps, the model
-    (for the check of its weights). ``on_checkpoint(j, tracker)`` is called when the timesteps
-    reach the ``j``-th of ``checkpoints`` (``passed`` of them so far)."""
+    (for the check of its weights). ``on_checkpoint(j, tracker)`` is called when the run, unsolved,
+    reaches the timesteps or the training seconds of the ``j``-th of ``checkpoints`` (``passed`` of
+    them so far)."""
 
     def __init__(
         self,
-        checkpoints: tuple[int, ...] = (),
+        checkpoints: tuple[tuple[int, float], ...] = (),
         on_checkpoint: Callable[[int, ScoreTracker], None] | None = None,
     ) -> None:
         self.tracker = ScoreTracker()
         self.timesteps = 0
         self.model: Any = None
         self.checkpoints, self.on_checkpoint, self.passed = checkpoints, on_checkpoint, 0
+
+    def reached(self, seconds: float) -> bool:
+        """Whether the next checkpoint is reached, ``seconds`` into training (never once solved:
+        the seed's end reports it)."""
+        if self.tracker.solved or self.passed == len(self.checkpoints):
+            return False
+        timesteps, at = self.checkpoints[self.passed]
+        return self.timesteps >= timesteps or seconds >= at
 
     def check_weights(self) -> None:
         if self.model is None:
@@ -381,6 +392,10 @@ class TrialReportCallback(BaseCallback):
     def __init__(self, progress: TrialProgress, verbose: int = 0) -> None:
         super().__init__(verbose)
         self.progress = progress
+        self.start = time.perf_counter()
+
+    def _on_training_start(self) -> None:
+        self.start = time.perf_counter()
 
     def _on_step(self) -> bool:
         p = self.progress
@@ -395,7 +410,7 @@ class TrialReportCallback(BaseCallback):
                 if not math.isfinite(score):
                     raise Diverged(f"diverged: episode score {score}")
                 p.tracker.add(score)
-        while p.passed < len(p.checkpoints) and p.timesteps >= p.checkpoints[p.passed]:
+        while p.reached(time.perf_counter() - self.start):
             p.passed += 1
             if p.on_checkpoint is not None:
                 p.on_checkpoint(p.passed, p.tracker)  # may raise optuna.TrialPruned
@@ -434,10 +449,19 @@ class StudySetup:
         best = min(max(best_mean or 0.0, 0.0), SOLVED_MEAN)
         return self.budget_court_steps() * (2.0 - best / SOLVED_MEAN)
 
-    def checkpoints(self) -> tuple[int, ...]:
-        """The timesteps of a seed's reports before its end: ``j / reports_per_seed`` of the budget."""
-        r = self.reports_per_seed
-        return tuple(math.ceil(j * self.n_timesteps / r) for j in range(1, r))
+    def checkpoints(self) -> tuple[tuple[int, float], ...]:
+        """A seed's reports before its end, at ``j / reports_per_seed`` of its budget: (timesteps,
+        training seconds), whichever comes first."""
+        r, cap = self.reports_per_seed, self.max_seconds or math.inf
+        return tuple((math.ceil(j * self.n_timesteps / r), j * cap / r) for j in range(1, r))
+
+    def reported(self, costs: list[float]) -> float:
+        """The value reported with the costs of a trial's first seeds (the last: an estimate, if the
+        seed is in progress): the mean over all seeds, one not started costing the most a seed can;
+        with one report a seed, the mean over ``costs``."""
+        if self.reports_per_seed == 1:
+            return float(np.mean(costs))
+        return float(np.mean([*costs, *[2.0 * self.budget_court_steps()] * (self.seeds - len(costs))]))
 
 
 def run_trial(trial: optuna.Trial, setup: StudySetup, seed: int, folder: Path) -> float:
@@ -461,9 +485,9 @@ def run_trial(trial: optuna.Trial, setup: StudySetup, seed: int, folder: Path) -
     for k in range(setup.seeds):
 
         def within(j: int, tracker: ScoreTracker, k: int = k) -> None:
-            """At j / r of seed k's budget: the mean with this seed unsolved so far."""
+            """At j / r of seed k's budget: the seed costed as if it ended here, unsolved."""
             best = tracker.best_mean if tracker.episodes else None
-            value = float(np.mean([*(x["cost"] for x in runs), setup.cost(None, best)]))
+            value = setup.reported([*(x["cost"] for x in runs), setup.cost(None, best)])
             trial.report(value, k * r + j)
             if trial.should_prune():
                 prune(f"pruned at {j}/{r} of seed {k + 1}/{setup.seeds} (mean so far {value:,.0f})")
@@ -472,9 +496,9 @@ def run_trial(trial: optuna.Trial, setup: StudySetup, seed: int, folder: Path) -
         scores = trials / f"{trial.number}-seed{seed + k}.csv"
         runs.append(train_seed(trial, setup, seed + k, config, scores, progress))
         trial.set_user_attr("runs", runs)
-        value = float(np.mean([x["cost"] for x in runs]))
         for step in range(k * r + progress.passed + 1, (k + 1) * r + 1):  # the seed's end, and the
-            trial.report(value, step)  # reports it stopped before (solved, or its wall-clock cap)
+            trial.report(setup.reported([x["cost"] for x in runs]), step)  # reports it stopped before
+        value = float(np.mean([x["cost"] for x in runs]))
         if k + 1 < setup.seeds and trial.should_prune():
             prune(f"pruned after seed {k + 1}/{setup.seeds} (mean so far {value:,.0f})")
     trial.set_user_attr("solved", sum(r["solved_at"] is not None for r in runs))
@@ -572,13 +596,20 @@ def make_sampler(name: str, seed: int | None, n_startup_trials: int) -> optuna.s
     }[name]()
 
 
-def make_pruner(name: str, n_startup_trials: int, steps: int = SEEDS_PER_TRIAL) -> optuna.pruners.BasePruner:
-    """The pruner, on the trial's ``steps`` reports (seeds x reports per seed)."""
+def make_pruner(
+    name: str, n_startup_trials: int, seeds: int = SEEDS_PER_TRIAL, reports_per_seed: int = 1
+) -> optuna.pruners.BasePruner:
+    """The pruner, on a trial's ``seeds`` x ``reports_per_seed`` reports; none before half of the
+    first seed (a quarter of a seed in, most runs have scored nothing yet)."""
     check_pruner(name)
+    first = max(1, reports_per_seed // 2)  # the first report that may prune
     if name == "median":
-        return optuna.pruners.MedianPruner(n_startup_trials, n_warmup_steps=0)
+        return optuna.pruners.MedianPruner(
+            n_startup_trials, n_warmup_steps=first if reports_per_seed > 1 else 0
+        )
     if name == "hyperband":
-        return optuna.pruners.HyperbandPruner(min_resource=1, max_resource=max(steps, 2), reduction_factor=2)
+        steps = max(seeds * reports_per_seed, first + 1)
+        return optuna.pruners.HyperbandPruner(min_resource=first, max_resource=steps, reduction_factor=2)
     return optuna.pruners.NopPruner()
 
 
@@ -674,7 +705,8 @@ def trial_line(trial: optuna.trial.FrozenTrial, reports_per_seed: int = 1) -> st
         value = f"value {trial.value:,.0f}"
     elif trial.intermediate_values:
         step = max(trial.intermediate_values)
-        at = f"seed {step}" if reports_per_seed == 1 else f"{step / reports_per_seed:g} seeds"
+        seeds = step / reports_per_seed
+        at = f"seed {step}" if reports_per_seed == 1 else f"{seeds:g} seed{'s' * (seeds != 1)}"
         value = f"after {at}: {trial.intermediate_values[step]:,.0f}"
     else:
         value = "no value"
@@ -961,7 +993,8 @@ def tune(argv: list[str] | None = None) -> dict[str, Any]:
             f"--n-trials 0 reports on an existing study; {shown_storage(args.storage)} has no study "
             f"{name!r}; it has {sorted(names)}"
         )
-    stored = optuna.load_study(study_name=name, storage=storage).user_attrs.get("setup") if exists else None
+    # a study being created: its creator's setup, which its reports per seed come from
+    stored = wait_for_setup(optuna.load_study(study_name=name, storage=storage)) if exists else None
     if args.n_trials == 0:  # a report: on the study's own setup, whatever the flags say
         if stored is None:
             raise TuneError(
@@ -971,7 +1004,7 @@ def tune(argv: list[str] | None = None) -> dict[str, Any]:
         setup = StudySetup.stored(stored)
     elif args.reports_per_seed is None and stored is not None:  # the study's own (an older one's: 1)
         setup = replace(setup, reports_per_seed=StudySetup.stored(stored).reports_per_seed)
-    pruner = make_pruner(args.pruner, args.n_startup_trials, setup.seeds * setup.reports_per_seed)
+    pruner = make_pruner(args.pruner, args.n_startup_trials, setup.seeds, setup.reports_per_seed)
     study = open_study(storage, name, setup, sampler, pruner)
     if not heartbeat_enabled(storage) and args.n_trials:
         for number, queued in fail_dead_workers(study, storage, args.max_retry).items():

@@ -433,9 +433,7 @@ def test_a_diverging_run_is_a_pruned_trial_and_the_study_goes_on(tmp_path, monke
 
 def test_the_pruner_stops_a_trial_after_its_first_seed(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(
-        tuning, "make_pruner", lambda name, n, steps: optuna.pruners.ThresholdPruner(upper=1.0)
-    )
+    monkeypatch.setattr(tuning, "make_pruner", lambda *args: optuna.pruners.ThresholdPruner(upper=1.0))
     summary = tuning.main(["--n-trials", "1", "--reports-per-seed", "1", "--no-progress-bar", *FAST])
     (trial,) = load(tmp_path, summary).trials
     assert trial.state == TrialState.PRUNED and list(trial.intermediate_values) == [1]
@@ -445,29 +443,35 @@ def test_the_pruner_stops_a_trial_after_its_first_seed(tmp_path, monkeypatch):
 
 def test_the_pruner_stops_a_trial_within_its_first_seed(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(
-        tuning, "make_pruner", lambda name, n, steps: optuna.pruners.ThresholdPruner(upper=1.0)
-    )
+    monkeypatch.setattr(tuning, "make_pruner", lambda *args: optuna.pruners.ThresholdPruner(upper=1.0))
     budget = 2000  # timesteps: 1,000 court steps, episodes of every court by the first report
     summary = tuning.main(["--n-trials", "1", "--n-timesteps", str(budget), "--no-progress-bar"])
     assert summary["setup"]["reports_per_seed"] == tuning.REPORTS_PER_SEED == 4  # a new study's
     (trial,) = load(tmp_path, summary).trials
     assert trial.state == TrialState.PRUNED and list(trial.intermediate_values) == [1]
-    # the unsolved seed at a quarter of its budget costs what it would if it ended there
-    assert trial.intermediate_values[1] >= tuning.StudySetup("shared", "td3", "local", budget).cost(None, 0.5)
     assert trial.user_attrs["pruned"].startswith("pruned at 1/4 of seed 1/2")
     assert "runs" not in trial.user_attrs  # no seed finished
     with open(tmp_path / "studies" / summary["study"] / "trials" / "0-seed0.csv", newline="") as f:
-        steps = [int(r["steps"]) for r in csv.DictReader(f)]
-    assert steps and steps[-1] <= budget / 4 / 2  # it stopped at a quarter (2 rows a court step)
+        rows = list(csv.DictReader(f))
+    # the seed, as it stood at the report, costed as if it ended there; the second at the most
+    setup = tuning.StudySetup("shared", "td3", "local", budget, reports_per_seed=4)
+    tracker = ScoreTracker()
+    for row in rows:
+        tracker.add(float(row["score"]))
+    b = setup.budget_court_steps()
+    assert trial.intermediate_values[1] == pytest.approx((setup.cost(None, tracker.best_mean) + 2 * b) / 2)
+    # stopped at a quarter: the first VecEnv step at or past 500 timesteps, 2 rows a court step
+    width = 2 * trial.params["n_courts"]
+    assert rows and int(rows[-1]["steps"]) <= math.ceil(budget / 4 / width) * width / 2
 
 
 def test_reports_within_a_seed_and_those_a_seed_stopped_before(tmp_path, monkeypatch):
-    """Reports k * 4 + j: at j / 4 of seed k's budget the mean with the seed unsolved so far; at
-    its end the mean of the finished seeds, which also fills the reports a seed solved before."""
+    """Reports k * 4 + j: at j / 4 of seed k's budget the mean over the seeds, this one costed as if
+    it ended unsolved here and those not started at the most; at its end the same with its cost,
+    also for the reports a seed solved before. The values only fall; the last is the objective."""
     monkeypatch.chdir(tmp_path)
     setup = tuning.StudySetup("shared", "td3", "local", 1000, seeds=2, reports_per_seed=4)
-    assert setup.checkpoints() == (250, 500, 750)
+    assert setup.checkpoints() == ((250, math.inf), (500, math.inf), (750, math.inf))
 
     def fake_seed(trial, setup, seed, config, scores, progress):
         bests = {0: [0.0, 0.1, 0.2], 1: [0.3]}[seed]  # seed 1 solves before its second report
@@ -475,7 +479,7 @@ def test_reports_within_a_seed_and_those_a_seed_stopped_before(tmp_path, monkeyp
             progress.tracker = ScoreTracker()
             for _ in range(100):
                 progress.tracker.add(best)
-            progress.timesteps = setup.checkpoints()[progress.passed]
+            progress.timesteps = setup.checkpoints()[progress.passed][0]
             progress.passed += 1
             progress.on_checkpoint(progress.passed, progress.tracker)
         cost = setup.cost(None, 0.25) if seed == 0 else 300.0
@@ -489,10 +493,52 @@ def test_reports_within_a_seed_and_those_a_seed_stopped_before(tmp_path, monkeyp
     b = setup.budget_court_steps()
     first = b * 1.5
     assert trial.intermediate_values == pytest.approx({
-        1: 2 * b, 2: b * 1.8, 3: b * 1.6, 4: first,  # seed 0: unsolved so far, then its end
+        1: 2 * b, 2: (b * 1.8 + 2 * b) / 2, 3: (b * 1.6 + 2 * b) / 2, 4: (first + 2 * b) / 2,  # seed 0
         5: (first + b * 1.4) / 2, 6: (first + 300) / 2, 7: (first + 300) / 2, 8: (first + 300) / 2,
     })  # fmt: skip
-    assert trial.value == pytest.approx((first + 300) / 2)
+    values = [trial.intermediate_values[step] for step in range(1, 9)]
+    assert values == sorted(values, reverse=True) and trial.value == pytest.approx(values[-1])
+
+
+@pytest.mark.parametrize("name", ["median", "hyperband"])
+def test_no_pruning_before_half_of_the_first_seed(name):
+    study = optuna.create_study(pruner=tuning.make_pruner(name, 0, 2, 4))
+    for _ in range(4):  # trials that did far better at every report
+        study.add_trial(optuna.create_trial(value=1.0, intermediate_values=dict.fromkeys(range(1, 9), 1.0)))
+    verdicts = []
+    for step in (1, 2):
+        trial = study.ask()
+        for s in range(1, step + 1):
+            trial.report(100.0, s)
+        verdicts.append(trial.should_prune())
+        study.tell(trial, state=TrialState.PRUNED)
+    assert not verdicts[0]  # a quarter in: not yet
+    assert verdicts[1] or name == "hyperband"  # halfway: the median prunes (Hyperband: by bracket)
+
+
+def test_the_trial_callback_reports_each_checkpoint_once_and_none_once_solved():
+    from types import SimpleNamespace
+
+    setup = tuning.StudySetup("shared", "td3", "local", 1000, max_seconds=40.0, reports_per_seed=4)
+    assert setup.checkpoints() == ((250, 10.0), (500, 20.0), (750, 30.0))
+    calls = []
+    progress = tuning.TrialProgress(setup.checkpoints(), lambda j, t: calls.append((j, progress.timesteps)))
+    callback = tuning.TrialReportCallback(progress)
+    callback.model = SimpleNamespace(get_env=lambda: SimpleNamespace(num_envs=300), num_timesteps=0)
+    callback.locals = {"infos": []}
+    callback.on_step()
+    assert calls == [(1, 300)]
+    callback.on_step()  # 600 timesteps: the second checkpoint; the third at 750 not yet
+    assert calls == [(1, 300), (2, 600)]
+    callback.start -= 35.0  # 35 training seconds: the third checkpoint's time, before its timesteps
+    callback.on_step()
+    assert calls == [(1, 300), (2, 600), (3, 900)] and progress.passed == 3
+    solved = tuning.TrialProgress(setup.checkpoints(), lambda j, t: calls.append(("solved", j)))
+    callback = tuning.TrialReportCallback(solved)
+    callback.model = SimpleNamespace(get_env=lambda: SimpleNamespace(num_envs=1000), num_timesteps=0)
+    callback.locals = {"infos": [{"episode_score": 1.0}] * 100}  # solved on the step of 3 checkpoints
+    callback.on_step()
+    assert solved.tracker.solved and solved.passed == 0 and calls[-1] == (3, 900)  # the seed's end reports
 
 
 def test_the_objective_ranks_solved_seeds_by_court_steps_and_unsolved_ones_by_their_best_mean():
@@ -690,6 +736,12 @@ def test_a_study_keeps_its_reports_per_seed_and_an_older_one_reports_once_a_seed
     with pytest.raises(SystemExit) as e:
         tuning.main([*argv, "--reports-per-seed", "4"])
     assert "reports_per_seed=1 (not 4)" in str(e.value.code)
+    two = tuning.StudySetup("shared", "td3", "local", BUDGET, seeds=1, reports_per_seed=2)
+    tuning.open_study(storage, "two", two)
+    summary = tuning.main([*argv[:1], "two", *argv[2:]])  # no flag: the study's 2
+    assert summary["setup"]["reports_per_seed"] == 2
+    (trial,) = optuna.load_study(study_name="two", storage=storage).trials
+    assert list(trial.intermediate_values) == [1, 2]
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
@@ -785,6 +837,7 @@ def test_a_journal_trial_whose_worker_was_killed_is_failed_and_redone(tmp_path, 
     killed = study.ask()
     killed.suggest_float("learning_rate", 1e-5, 1e-3)
     killed.set_user_attr("worker", f"{socket.gethostname()}:{dead.pid}")
+    storage.set_trial_system_attr(killed._trial_id, "completed_rung_0", 1.0)  # Hyperband's record
     monkeypatch.setattr(
         tuning, "run_trial", lambda trial, s, seed, f: trial.suggest_float("learning_rate", 1e-5, 1e-3)
     )
@@ -793,6 +846,7 @@ def test_a_journal_trial_whose_worker_was_killed_is_failed_and_redone(tmp_path, 
     assert first.state == TrialState.FAIL and redo.state == TrialState.COMPLETE
     assert redo.params == first.params and redo.system_attrs["failed_trial"] == first.number
     assert "worker" not in redo.user_attrs  # the copy is not the dead worker's: no one fails it again
+    assert "completed_rung_0" not in redo.system_attrs  # the copy passes the pruner's rungs itself
     out = capsys.readouterr().out
     assert "trial 0: its worker process is gone: FAIL, queued again" in out
     assert "trial 1 COMPLETE (retry of trial 0)" in out
