@@ -10,9 +10,12 @@ A variant is the base entry (``zoo_configs/ddpg.yml``, the shared view's) with s
 the base entry is then that view's in ``zoo_configs/<algo>.yml``). Each run goes to
 ``<out>/<variant>/seed<S>/`` (a ``python -m sb3_tennis.train`` run folder) and stops when solved,
 after ``--cap-episodes`` episodes or after ``--cap-seconds`` of training; one line per run is
-appended to ``<out>/levers.csv``. Runs on one core each (``train`` sets one torch thread), so two
-can share this 2-core machine; their wall-clocks are then comparable with each other, not with a run
-on an idle machine.
+appended to ``<out>/levers.csv``. A run killed before its line (Ctrl-C, SIGTERM, SIGKILL) is
+continued from its last complete checkpoint by the next command that names it, with the caps given
+then; its line counts the times (``resumes``): a resumed run plays new episodes from its
+checkpoint, so it is not the uninterrupted run of its seed. Runs on one core each (``train`` sets
+one torch thread), so two can share this 2-core machine; their wall-clocks are then comparable with
+each other, not with a run on an idle machine.
 """
 
 from __future__ import annotations
@@ -33,13 +36,13 @@ if str(ROOT) not in sys.path:  # run as a script: benchmarks/ is then not import
 from benchmarks.matrix import SEED_REPORT_EPISODES  # noqa: E402
 from benchmarks.report import _median_with_unsolved, _num, read_csv  # noqa: E402
 from sb3_tennis.config import read_entry  # noqa: E402
-from sb3_tennis.run import atomic_write, cpu_of  # noqa: E402
+from sb3_tennis.run import Run, atomic_write, cpu_of  # noqa: E402
 from sb3_tennis.train import Setup, train, zoo_config_path  # noqa: E402
 
 DEFAULT_OUT = ROOT / "benchmarks" / "results-levers"
 COLUMNS = (
     "variant", "seed", "solved_at", "episodes", "env_steps", "timesteps", "gradient_steps", "wall_clock",
-    "best_mean", "machine",
+    "best_mean", "machine", "resumes",
 )  # fmt: skip
 COURSE_NOISE = {"noise_type": "course-ou", "sigma": 0.1, "theta": 0.15}
 
@@ -198,17 +201,26 @@ def run_variant(name: str, seed: int, out: Path, cap_episodes: int, cap_seconds:
         raise ValueError(f"unknown variant {name!r}; expected one of {list(VARIANTS)}")
     folder = out / name / f"seed{seed}"
     folder.mkdir(parents=True, exist_ok=True)
-    config = folder / "variant.yml"
-    overrides = dict(VARIANTS[name])
-    view, algo, obs, entry = (
-        overrides.pop(k, d)
-        for k, d in (("view", "shared"), ("algo", "ddpg"), ("obs", "local"), ("entry", None))
-    )
-    config.write_text(yaml.safe_dump({name: {**base_entry(view, algo, entry), **overrides}}, sort_keys=False))
-    setup = Setup(view, algo, obs, seed=seed, config=f"{config}:{name}", total_timesteps=10**8)
-    setup.max_episodes, setup.max_seconds = cap_episodes, cap_seconds
-    summary = train(setup, out=folder, progress_bar=False, verbose=0)
-    row = {"variant": name, "seed": seed, **{k: summary.get(k) for k in COLUMNS[2:]}}
+    resumes_txt = folder / "resumes.txt"
+    resumes = int(resumes_txt.read_text()) if resumes_txt.exists() else 0
+    caps = {"total_timesteps": 10**8, "max_episodes": cap_episodes, "max_seconds": cap_seconds}
+    if Run(folder).state_json.exists():  # killed before its row: on from its last complete checkpoint
+        resumes += 1
+        atomic_write(resumes_txt, str(resumes).encode())
+        summary = train(Setup(**caps), resume=folder, progress_bar=False, verbose=0)
+    else:
+        config = folder / "variant.yml"
+        overrides = dict(VARIANTS[name])
+        view, algo, obs, entry = (
+            overrides.pop(k, d)
+            for k, d in (("view", "shared"), ("algo", "ddpg"), ("obs", "local"), ("entry", None))
+        )
+        variant = {name: {**base_entry(view, algo, entry), **overrides}}
+        config.write_text(yaml.safe_dump(variant, sort_keys=False))
+        setup = Setup(view, algo, obs, seed=seed, config=f"{config}:{name}", **caps)
+        # a folder without a checkpoint holds nothing to keep (a run killed while it started)
+        summary = train(setup, out=folder, overwrite=True, progress_bar=False, verbose=0)
+    row = {"variant": name, "seed": seed, **{k: summary.get(k) for k in COLUMNS[2:-1]}, "resumes": resumes}
     append_row(out / "levers.csv", row)
     return row
 

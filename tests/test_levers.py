@@ -126,3 +126,26 @@ def test_rank_orders_variants_by_court_steps_with_rliables_intervals():
     assert "| fast | slow | 1.00 (1.00-1.00) | yes |" in text  # every fast run beats every slow one
     with pytest.raises(ValueError, match=r"variants with runs; got \['fast', 'nope'\] \(nope: no runs"):
         levers.rank(rows, ["fast", "nope"])
+
+
+def test_a_run_killed_before_its_row_is_continued_from_its_checkpoint(tmp_path, monkeypatch):
+    calls = []
+
+    def fake_train(setup, **kwargs):
+        calls.append((setup, kwargs))
+        return {"solved_at": None, "episodes": 30, "env_steps": 900, "wall_clock": 9.0, "machine": "x"}
+
+    monkeypatch.setattr(levers, "train", fake_train)
+    folder = tmp_path / "course" / "seed4"
+    levers.run_variant("course", 4, tmp_path, cap_episodes=30, cap_seconds=9)
+    assert calls[-1][1]["out"] == folder and calls[-1][1]["overwrite"]  # no checkpoint: nothing to keep
+    (folder / "checkpoint").mkdir()
+    (folder / "checkpoint" / "state.json").write_text("{}")  # a checkpoint, and no row since: killed
+    for n in (1, 2):
+        row = levers.run_variant("course", 4, tmp_path, cap_episodes=40, cap_seconds=12)
+        setup, kwargs = calls[-1]
+        assert kwargs["resume"] == folder and "out" not in kwargs
+        assert (setup.max_episodes, setup.max_seconds) == (40, 12)  # the caps given now
+        assert row["resumes"] == n
+    rows = list(csv.DictReader(open(tmp_path / "levers.csv")))
+    assert [r["resumes"] for r in rows] == ["0", "1", "2"]
