@@ -2,8 +2,10 @@
 # Tennis views, in rl-baselines3-zoo's schema (entries keyed by env id). A stochastic policy: it
 # explores by its own entropy, so no action noise. Read by `python -m sb3_tennis.train --algo crossq`
 # and by rl_zoo3 itself (--conf-file zoo_configs/crossq.yml).
-# Not measured yet on this court (the levers crossq-1court and tqc-1court of docs/learning.md are
-# unrun): the hand-set 8-court entries.
+# The hand-set 8-court entries. On one court with 4 updates per court step (the levers crossq-1court
+# and tqc-1court of docs/learning.md, seed 0, AMD EPYC) neither solved within a 20-minute cap: CrossQ
+# at 55 ms a gradient step reached a best 100-episode mean of 0.08 by episode 231, TQC at 26 ms 0.15
+# by episode 295.
 
 sb3_tennis/TennisShared-v0:
   n_timesteps: !!float 2e6
