@@ -461,7 +461,7 @@ class StudySetup:
         with one report a seed, the mean over ``costs``."""
         if self.reports_per_seed == 1:
             return float(np.mean(costs))
-        return float(np.mean([*costs, *[2.0 * self.budget_court_steps()] * (self.seeds - len(costs))]))
+        return float(np.mean([*costs, *[self.cost(None, None)] * (self.seeds - len(costs))]))
 
 
 def run_trial(trial: optuna.Trial, setup: StudySetup, seed: int, folder: Path) -> float:
