@@ -48,8 +48,10 @@ class CheckpointError(ValueError):
     """A checkpoint that is missing, incomplete or inconsistent: it is not resumed from."""
 
 
-def machine() -> str:
-    """The CPU and PyTorch build that trained, e.g. ``"AMD EPYC, 2 cores, torch 2.13.0 AVX2"``.
+def machine(cpuinfo: str | Path = "/proc/cpuinfo") -> str:
+    """The CPU and PyTorch build that trained, e.g. ``"AMD EPYC family 23 model 1, 2 cores, torch
+    2.13.0+cpu AVX2"`` (the family and model, where ``/proc/cpuinfo`` gives them, tell CPU
+    generations apart that a virtual machine names alike).
 
     The same seed gives the same episodes on the same machine kind; across CPUs the gradient steps'
     floats differ (PyTorch's kernels and MKL pick code paths by CPU), so runs diverge. Every summary
@@ -57,10 +59,14 @@ def machine() -> str:
     import torch
 
     name = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            name = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
+    try:  # the first CPU's fields; a virtual machine's "model name" alone may not tell generations apart
+        with open(cpuinfo) as f:
+            info = dict(line.split(":", 1) for line in iter(f.readline, "\n") if ":" in line)
+        info = {k.strip(): v.strip() for k, v in info.items()}
+        name = info["model name"]
+        if "cpu family" in info and "model" in info:
+            name += f" family {info['cpu family']} model {info['model']}"
+    except (OSError, KeyError):
         pass
     capability = torch.backends.cpu.get_cpu_capability()
     return f"{name}, {os.cpu_count()} cores, torch {torch.__version__} {capability}"

@@ -17,7 +17,7 @@ import yaml
 
 import sb3_tennis.run as run_module
 import sb3_tennis.train as train_module
-from sb3_tennis.run import STATE_KEYS, CheckpointError, Run
+from sb3_tennis.run import STATE_KEYS, CheckpointError, Run, cpu_of, machine
 from sb3_tennis.train import Interrupted, Setup, main, stop_signals, train
 from tests.conftest import FailBeforeTraining
 
@@ -386,3 +386,15 @@ def test_a_second_signal_stops_at_once():
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(1)
     assert {s: signal.getsignal(s) for s in handlers} == handlers and stop.signum is None
+
+
+def test_the_machine_names_the_first_cpus_family_and_model(tmp_path):
+    info = tmp_path / "cpuinfo"
+    block = (
+        "processor\t: {}\nmodel name\t: AMD EPYC\ncpu family\t: {}\nmodel\t\t: {}\nflags\t\t: fpu avx2\n\n"
+    )
+    info.write_text(block.format(0, 23, 1) + block.format(1, 25, 17))
+    assert cpu_of(machine(info)) == "AMD EPYC family 23 model 1"  # two EPYC generations told apart
+    info.write_text("processor\t: 0\nmodel name\t: Intel Xeon\n\n")
+    assert cpu_of(machine(info)) == "Intel Xeon"
+    assert machine(tmp_path / "missing").endswith(machine(info).split(", ", 1)[1])  # cores and torch still
