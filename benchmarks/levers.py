@@ -121,6 +121,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
     ),
     # ... and with 3-step returns (SB3's n_steps), as the course baseline's course-nstep3
     "course-episode200-tau005-nstep3": course(callback=EPISODE200, tau=0.005, n_steps=3),
+    # ... and with target networks that follow twice as fast again (tau 0.01)
+    "course-episode200-tau01": course(callback=EPISODE200, tau=0.01),
     # a lever of the default (course-episode200-tau005) for wall-clock: half the gradient steps an
     # episode, the targets moving as far per episode (tau 0.01)
     "course-episode100-tau01": course(callback=[*noise(**COURSE_NOISE), per_episode(100)], tau=0.01),
