@@ -60,9 +60,9 @@ def machine(cpuinfo: str | Path = "/proc/cpuinfo") -> str:
 
     name = platform.processor() or platform.machine()
     try:  # the first CPU's fields; a virtual machine's "model name" alone may not tell generations apart
-        with open(cpuinfo) as f:
-            info = dict(line.split(":", 1) for line in iter(f.readline, "\n") if ":" in line)
-        info = {k.strip(): v.strip() for k, v in info.items()}
+        with open(cpuinfo) as f:  # up to the first blank line, or the end of a file without one
+            fields = (line.split(":", 1) for line in itertools.takewhile(str.strip, f) if ":" in line)
+            info = {k.strip(): v.strip() for k, v in fields}
         name = info["model name"]
         if "cpu family" in info and "model" in info:
             name += f" family {info['cpu family']} model {info['model']}"

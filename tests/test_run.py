@@ -395,6 +395,6 @@ def test_the_machine_names_the_first_cpus_family_and_model(tmp_path):
     )
     info.write_text(block.format(0, 23, 1) + block.format(1, 25, 17))
     assert cpu_of(machine(info)) == "AMD EPYC family 23 model 1"  # two EPYC generations told apart
-    info.write_text("processor\t: 0\nmodel name\t: Intel Xeon\n\n")
+    info.write_text("processor\t: 0\nmodel name\t: Intel Xeon\n")  # one CPU, no blank line at the end
     assert cpu_of(machine(info)) == "Intel Xeon"
     assert machine(tmp_path / "missing").endswith(machine(info).split(", ", 1)[1])  # cores and torch still
