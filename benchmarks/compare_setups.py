@@ -218,6 +218,8 @@ def run_study(args: argparse.Namespace, out: Path) -> None:
 
     if args.run is not None:
         raise ValueError("--run is one run on this machine: without --storage")
+    if args.max_runs is not None and args.max_runs < 1:
+        raise ValueError(f"--max-runs {args.max_runs}: expected a number of runs >= 1")
     if args.heartbeat_interval < 1 or (args.grace_period is not None and args.grace_period < 1):
         raise ValueError("--heartbeat-interval and --grace-period: expected seconds >= 1")
     name = args.study_name or matrix_study.DEFAULT_STUDY
@@ -246,7 +248,7 @@ def run_study(args: argparse.Namespace, out: Path) -> None:
     from sb3_tennis.train import Interrupted
 
     try:
-        matrix_study.work(study, storage, Path(out), caps, after_solve, args.smoke)
+        matrix_study.work(study, storage, Path(out), caps, after_solve, args.smoke, max_runs=args.max_runs)
     except Interrupted as e:
         print(f"{e}: the run in progress is checkpointed and queued again in study {name!r}", file=sys.stderr)
         sys.exit(128 + e.signum)
@@ -300,6 +302,13 @@ def main(argv: list[str] | None = None) -> None:
         "takes: run the matrix's points from it, or with --report/--publish report its finished runs",
     )
     distributed.add_argument("--study-name", default=None, help="the matrix's study (default tennis-matrix)")
+    distributed.add_argument(
+        "--max-runs",
+        type=int,
+        default=None,
+        metavar="N",
+        help="this worker stops after N runs, between two runs (default: when the grid is done)",
+    )
     distributed.add_argument(
         "--heartbeat-interval", type=int, default=30, help="database storages: seconds between heartbeats"
     )

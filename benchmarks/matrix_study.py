@@ -223,8 +223,10 @@ def work(
     smoke: bool,
     log: Callable[[str], Any] = print,
     poll: float = POLL_SECONDS,
+    max_runs: int | None = None,
 ) -> int:
-    """Run the grid's points until every one has a finished trial; the number this worker ran.
+    """Run the grid's points until every one has a finished trial, or until this worker has run
+    ``max_runs`` of them (a timed session's worker stops between runs); the number this worker ran.
     Raises :class:`~sb3_tennis.train.Interrupted` on SIGINT or SIGTERM, its run queued again."""
     heartbeat = heartbeat_enabled(storage)
     if heartbeat:  # look for a stale heartbeat as often as one is due
@@ -233,6 +235,9 @@ def work(
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     with stop_signals() as stop:  # a signal outside training too (loading, waiting) stops the worker
         while stop.signum is None:
+            if max_runs is not None and ran >= max_runs:
+                log(f"matrix {study.study_name!r}: this worker ran {ran} runs, its --max-runs")
+                return ran
             if heartbeat:
                 optuna.storages.fail_stale_trials(study)
             else:

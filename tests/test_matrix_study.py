@@ -171,6 +171,22 @@ def test_a_run_queued_again_keeps_the_grid_order_and_an_interrupt_anywhere_queue
     assert ms.progress(study)["done"] == set(ms.points(study))
 
 
+def test_a_worker_with_max_runs_stops_between_runs_and_the_next_worker_goes_on(tmp_path, monkeypatch):
+    study = journal_matrix(tmp_path)
+    storage = storages.open_storage(str(tmp_path / "journal.log"))
+    launched = []
+    monkeypatch.setattr(ms, "launch", lambda bench, seed, *a, **k: launched.append((bench.name, seed)))
+    monkeypatch.setattr(ms, "read_run", lambda folder: dict.fromkeys(ms.CSV_COLUMNS, 1))
+    monkeypatch.setattr(ms, "read_scores", lambda path: {"score": []})
+    logged = []
+    assert ms.work(study, storage, tmp_path / "out", Caps(400), 0, True, log=logged.append, max_runs=2) == 2
+    assert launched == ms.points(study)[:2] and "its --max-runs" in logged[-1]
+    state = ms.progress(study)
+    assert state["done"] == set(ms.points(study)[:2]) and not state["running"] and not state["waiting"]
+    assert ms.work(study, storage, tmp_path / "out", Caps(400), 0, True, log=logged.append) == 2
+    assert launched == ms.points(study) and ms.progress(study)["done"] == set(ms.points(study))
+
+
 def test_the_report_from_a_journal_study_is_the_report_from_its_run_folders(tmp_path):
     out = tmp_path / "out"
     args = ["--smoke", "--only", *SETUPS, "--storage", str(tmp_path / "j.log"), "--out", str(out)]
@@ -195,6 +211,7 @@ def test_bad_matrix_study_flags_are_refused(tmp_path):
         (["--study-name", "x"], "--study-name needs --storage"),
         (["--storage", str(tmp_path / "j"), "--run", "maddpg", "--seed", "0"], "--run is one run"),
         (["--storage", str(tmp_path / "j"), "--heartbeat-interval", "0"], "expected seconds >= 1"),
+        (["--storage", str(tmp_path / "j"), "--max-runs", "0"], "expected a number of runs >= 1"),
         (["--storage", str(tmp_path / "j"), "--report", "--study-name", "nope"], "no study 'nope'"),
     ]:
         with pytest.raises(SystemExit, match=re.escape(message)):
