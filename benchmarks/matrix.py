@@ -260,11 +260,9 @@ def read_run(folder: Path) -> dict[str, Any] | None:
     doc = Run(folder).read()
     setup = doc["setup"]
     bench = json.loads((folder / "bench.json").read_text()) if (folder / "bench.json").is_file() else {}
-    cols = read_scores(folder / "scores.csv") if (folder / "scores.csv").is_file() else {}
-    n = int(state["episodes"])  # rows past the checkpoint are dropped on resume: ignore them here too
-    row: dict[str, Any] = analyse_scores(
-        cols.get("score", [])[:n], cols.get("steps", [])[:n], cols.get("wall_clock", [])[:n]
-    )
+    n = int(state["episodes"])  # rows past the checkpoint are dropped on resume: not read here either
+    cols = read_scores(folder / "scores.csv", n) if (folder / "scores.csv").is_file() else {}
+    row: dict[str, Any] = analyse_scores(*(cols.get(c, []) for c in ("score", "steps", "wall_clock")))
     gradient_steps, timesteps = checkpoint_counters(folder)
     caps = Caps(bench["cap"], bench.get("cap_episodes"), bench.get("cap_seconds")) if "cap" in bench else None
     solve = json.loads((folder / "solve.json").read_text()) if (folder / "solve.json").is_file() else None

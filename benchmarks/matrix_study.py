@@ -208,7 +208,7 @@ def run_point(
     row = read_run(folder)
     if row is None:
         raise RuntimeError(f"{folder}: the run left no checkpoint")
-    scores = read_scores(folder / "scores.csv").get("score", [])[: row["episodes"]]
+    scores = read_scores(folder / "scores.csv", row["episodes"]).get("score", [])
     trial.set_user_attr("row", {k: row[k] for k in CSV_COLUMNS})
     trial.set_user_attr("scores", [round(float(s), 3) for s in scores])
     return float(row["env_steps_to_solve"] if row["solved"] else row["env_steps"])

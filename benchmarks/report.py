@@ -120,7 +120,7 @@ def _curves(rows: list[dict[str, Any]]) -> dict[str, list[list[float]]]:
         if "scores" in row:  # a matrix study's row carries its scores
             scores = row["scores"]
         else:
-            scores = read_scores(Path(row["run_dir"]) / "scores.csv").get("score", [])[: row["episodes"]]
+            scores = read_scores(Path(row["run_dir"]) / "scores.csv", row["episodes"]).get("score", [])
         tracker, means = ScoreTracker(), []
         for s in scores:
             tracker.add(s)

@@ -13,6 +13,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise, VectorizedActionNoise
 
+from sb3_tennis.config import is_int, is_number
 from sb3_tennis.score import SOLVED_MEAN, SOLVED_WINDOW, ScoreTracker
 
 CSV_FIELDS = ("episode", "steps", "score", "mean_100", "wall_clock")  # steps: env (court) steps
@@ -31,6 +32,19 @@ def callback_name(spec: str | dict) -> str:
 def callback_items(spec: Any) -> list[Any]:
     """A zoo entry's ``callback:`` (None, one item or a list of them) as a new list of items."""
     return [] if spec is None else list(spec) if isinstance(spec, list) else [spec]
+
+
+# (what an argument must be, the check) for check_arguments
+NONNEGATIVE = ("a number >= 0", lambda v: is_number(v) and v >= 0)
+POSITIVE = ("a number > 0", lambda v: is_number(v) and v > 0)
+COUNT = ("a whole number >= 1", lambda v: is_number(v) and float(v).is_integer() and v >= 1)
+
+
+def check_arguments(owner: str, **args: tuple[Any, tuple[str, Any]]) -> None:
+    """Refuse a callback's argument as it is built, before any training: ``name=(value, rule)``."""
+    for name, (value, (expected, ok)) in args.items():
+        if not ok(value):
+            raise ValueError(f"{owner}: {name}={value!r}; expected {expected}")
 
 
 class TennisScoreCallback(BaseCallback):
@@ -199,8 +213,12 @@ class ActionNoiseCallback(BaseCallback):
             raise ValueError(f"unknown noise_type {noise_type!r}; expected one of {list(self.NOISE_TYPES)}")
         if (final_sigma is None) != (decay_steps is None):
             raise ValueError("final_sigma and decay_steps go together")
+        name = type(self).__name__
+        check_arguments(name, sigma=(sigma, NONNEGATIVE), theta=(theta, NONNEGATIVE), dt=(dt, POSITIVE))
+        if decay_steps is not None:
+            check_arguments(name, final_sigma=(final_sigma, NONNEGATIVE), decay_steps=(decay_steps, COUNT))
         self.noise_type, self.sigma, self.theta, self.dt = noise_type, sigma, theta, dt
-        self.final_sigma, self.decay_steps = final_sigma, decay_steps
+        self.final_sigma, self.decay_steps = final_sigma, None if decay_steps is None else int(decay_steps)
 
     def make_noise(self, n_actions: int) -> ActionNoise:
         from sb3_tennis.config import make_action_noise
@@ -245,7 +263,9 @@ class GradientStepsCallback(BaseCallback):
 
     def __init__(self, schedule: dict[int, int], verbose: int = 0) -> None:
         super().__init__(verbose)
-        points = sorted((int(t), int(g)) for t, g in dict(schedule).items())
+        items = list(schedule.items()) if isinstance(schedule, dict) else []
+        whole = all((is_int(t) or isinstance(t, str) and t.isdigit()) and is_int(g) for t, g in items)
+        points = sorted((int(t), int(g)) for t, g in items) if whole else []  # str keys: from JSON
         if not points or points[0][0] != 0 or any(t < 0 or g < 1 for t, g in points):
             raise ValueError(
                 f"schedule={schedule!r}: expected {{timestep: gradient_steps}} from timestep 0 on, "
@@ -277,12 +297,14 @@ class UpdatesPerEpisodeCallback(BaseCallback):
 
     def __init__(self, updates: int, max_per_step: int = 32, window: int = 10, verbose: int = 0) -> None:
         super().__init__(verbose)
-        if updates < 1 or max_per_step < 1 or window < 1:
-            raise ValueError(
-                f"updates={updates}, max_per_step={max_per_step}, window={window}: expected integers >= 1"
-            )
-        self.updates, self.max_per_step = updates, max_per_step
-        self.lengths: deque[int] = deque(maxlen=window)
+        check_arguments(
+            type(self).__name__,
+            updates=(updates, COUNT),
+            max_per_step=(max_per_step, COUNT),
+            window=(window, COUNT),
+        )
+        self.updates, self.max_per_step = int(updates), int(max_per_step)
+        self.lengths: deque[int] = deque(maxlen=int(window))
 
     def gradient_steps(self) -> int:
         if not self.lengths:

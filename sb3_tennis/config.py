@@ -7,8 +7,9 @@ Keys are those rl_zoo3 reads (``n_timesteps``, ``policy``, ``policy_kwargs``, ``
 ``normalize``) plus any argument of the algorithm's constructor. ``policy_kwargs`` strings such as
 ``"dict(net_arch=[256, 128], activation_fn=nn.ReLU)"`` are parsed by :func:`parse_expression`, which
 accepts literals, ``dict(...)`` and torch activation names only. ``callback``, ``env_wrapper`` and
-``replay_buffer_class`` name classes by import path; the module is imported and the object must be a
-class of the key's kind (:func:`class_kinds`), or it is refused before anything is called. Values of
+``replay_buffer_class`` name classes by import path in a trusted package (:data:`TRUSTED_PACKAGES`);
+the module is imported and the object must be a class of the key's kind (:func:`class_kinds`), or it
+is refused before anything is called. A module of another package is refused before it is imported. Values of
 the wrong type or range are refused with the key, the value and what it must be (``VALUE_RULES``).
 """
 
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import ast
 import importlib
+import importlib.util
 import inspect
 import math
 from collections.abc import Callable
@@ -46,13 +48,16 @@ def parse_expression(text: str) -> Any:
         if isinstance(node, (ast.List, ast.Tuple)):
             items = [ev(e) for e in node.elts]
             return items if isinstance(node, ast.List) else tuple(items)
-        if isinstance(node, ast.Dict):
+        if isinstance(node, ast.Dict) and None not in node.keys:  # a None key: **unpacking
             return {ev(k): ev(v) for k, v in zip(node.keys, node.values)}
         if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
-            return -ev(node.operand)
+            operand = ev(node.operand)
+            if is_number(operand):
+                return -operand
+            raise ValueError(f"cannot negate {operand!r} in {text!r}: not a number")
         if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict":
-            if node.args:
-                raise ValueError(f"dict() takes keywords only in {text!r}")
+            if node.args or any(kw.arg is None for kw in node.keywords):
+                raise ValueError(f"dict() takes name=value keywords only in {text!r}")
             return {kw.arg: ev(kw.value) for kw in node.keywords}
         if isinstance(node, (ast.Attribute, ast.Name)):
             dotted = ast.unparse(node)
@@ -71,9 +76,36 @@ def parse_expression(text: str) -> Any:
     return ev(tree.body)
 
 
+# the packages a config may import a class from; and the project's own benchmarks/ (its callbacks)
+TRUSTED_PACKAGES = ("sb3_tennis", "stable_baselines3", "sb3_contrib", "rl_zoo3", "gymnasium", "pettingzoo")
+PROJECT_ROOT = Path(__file__).resolve().parents[1]
+
+
+def _trusted(module: str) -> bool:
+    """Whether ``module`` lies in a trusted package, looked up without importing anything: the
+    project's ``benchmarks`` package counts only where it is this checkout's own."""
+    top = module.partition(".")[0]
+    if top in TRUSTED_PACKAGES:
+        return True
+    if top != "benchmarks":
+        return False
+    try:
+        spec = importlib.util.find_spec(top)
+    except (ImportError, ValueError):
+        return False
+    places = list(spec.submodule_search_locations or []) if spec is not None else []
+    return bool(places) and all(Path(p).resolve() == PROJECT_ROOT / "benchmarks" for p in places)
+
+
 def import_by_name(name: str) -> Any:
-    """``"package.module.Name"`` -> the object (how rl_zoo3 names wrappers and callbacks)."""
+    """``"package.module.Name"`` -> the object (how rl_zoo3 names wrappers and callbacks). Only a
+    module of :data:`TRUSTED_PACKAGES` is imported: importing any other would run its code."""
     module, _, attr = name.rpartition(".")
+    if not _trusted(module):
+        raise ValueError(
+            f"{name!r} is not in a package a config may import from: {', '.join(TRUSTED_PACKAGES)}; "
+            "pass a class of your own in Python (model.learn(callback=...)), not by its name"
+        )
     try:
         return getattr(importlib.import_module(module), attr)
     except (ImportError, AttributeError, ValueError) as e:
@@ -129,11 +161,11 @@ def named_objects(spec: Any, key: str) -> list[tuple[type, dict[str, Any]]]:
 
 
 # --- values -------------------------------------------------------------------------------------
-def _is_int(v: Any) -> bool:
+def is_int(v: Any) -> bool:
     return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
 
-def _is_number(v: Any) -> bool:
+def is_number(v: Any) -> bool:
     return isinstance(v, (int, float, np.number)) and not isinstance(v, bool) and math.isfinite(v)
 
 
@@ -144,22 +176,22 @@ def _is_learning_rate(v: Any) -> bool:
             return kind == "lin" and float(value) > 0 and math.isfinite(float(value))
         except ValueError:
             return False
-    return _is_number(v) and v > 0
+    return is_number(v) and v > 0
 
 
 def _is_train_freq(v: Any) -> bool:
     if isinstance(v, (list, tuple)):
-        return len(v) == 2 and _is_int(v[0]) and v[0] >= 1 and v[1] in ("step", "episode")
-    return _is_int(v) and v >= 1
+        return len(v) == 2 and is_int(v[0]) and v[0] >= 1 and v[1] in ("step", "episode")
+    return is_int(v) and v >= 1
 
 
 def _at_least(low: int) -> Callable[[Any], bool]:
-    return lambda v: _is_int(v) and v >= low
+    return lambda v: is_int(v) and v >= low
 
 
 # key -> (what it must be, the check); the keys rl_zoo3 and the off-policy algorithms here read
 VALUE_RULES: dict[str, tuple[str, Callable[[Any], bool]]] = {
-    "n_timesteps": ("a whole number >= 1", lambda v: _is_number(v) and v >= 1 and float(v).is_integer()),
+    "n_timesteps": ("a whole number >= 1", lambda v: is_number(v) and v >= 1 and float(v).is_integer()),
     "n_envs": ("an integer >= 1", _at_least(1)),
     "policy": ("a policy name such as 'MlpPolicy'", lambda v: isinstance(v, str)),
     "policy_kwargs": ("a mapping or a 'dict(...)' string", lambda v: isinstance(v, (dict, str))),
@@ -169,19 +201,19 @@ VALUE_RULES: dict[str, tuple[str, Callable[[Any], bool]]] = {
     "buffer_size": ("an integer >= 1", _at_least(1)),
     "learning_starts": ("an integer >= 0", _at_least(0)),
     "batch_size": ("an integer >= 1", _at_least(1)),
-    "tau": ("a number in (0, 1]", lambda v: _is_number(v) and 0 < v <= 1),
-    "gamma": ("a number in [0, 1]", lambda v: _is_number(v) and 0 <= v <= 1),
+    "tau": ("a number in (0, 1]", lambda v: is_number(v) and 0 < v <= 1),
+    "gamma": ("a number in [0, 1]", lambda v: is_number(v) and 0 <= v <= 1),
     "train_freq": ("an integer >= 1 or [n, 'step' | 'episode']", _is_train_freq),
     "gradient_steps": (
         "an integer >= 1, or -1 (one per env step)",
-        lambda v: _is_int(v) and (v >= 1 or v == -1),
+        lambda v: is_int(v) and (v >= 1 or v == -1),
     ),
     "n_steps": ("an integer >= 1", _at_least(1)),
     "noise_type": ("a string ('normal' or 'ornstein-uhlenbeck')", lambda v: isinstance(v, str)),
-    "noise_std": ("a number >= 0", lambda v: _is_number(v) and v >= 0),
+    "noise_std": ("a number >= 0", lambda v: is_number(v) and v >= 0),
     "policy_delay": ("an integer >= 1", _at_least(1)),
-    "target_policy_noise": ("a number >= 0", lambda v: _is_number(v) and v >= 0),
-    "target_noise_clip": ("a number >= 0", lambda v: _is_number(v) and v >= 0),
+    "target_policy_noise": ("a number >= 0", lambda v: is_number(v) and v >= 0),
+    "target_noise_clip": ("a number >= 0", lambda v: is_number(v) and v >= 0),
     "stats_window_size": ("an integer >= 1", _at_least(1)),
     "optimize_memory_usage": ("true or false", lambda v: isinstance(v, bool)),
     "twin_critics": ("true or false", lambda v: isinstance(v, bool)),
@@ -206,7 +238,7 @@ def check_policy_kwargs(policy_kwargs: dict[str, Any]) -> None:
     arch = policy_kwargs.get("net_arch")
     lists = list(arch.values()) if isinstance(arch, dict) else [arch]
     if "net_arch" in policy_kwargs and not all(
-        isinstance(sizes, list) and all(_is_int(n) and n >= 1 for n in sizes) for sizes in lists
+        isinstance(sizes, list) and all(is_int(n) and n >= 1 for n in sizes) for sizes in lists
     ):
         raise ValueError(
             f"policy_kwargs: net_arch {arch!r} is not a list of layer sizes (integers >= 1) or a dict "

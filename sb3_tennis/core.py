@@ -342,7 +342,9 @@ N_COURTS = 1  # courts of the shared view (and of a core) unless told otherwise
 
 def check_max_cycles(value: int) -> int:
     """``max_cycles`` as an int, refused unless it is a positive integer."""
-    if isinstance(value, bool) or int(value) != value or value < 1:
+    if not isinstance(value, (int, float, np.integer, np.floating)) or isinstance(value, bool):
+        raise ValueError(f"max_cycles must be a positive integer, got {value!r}")
+    if not np.isfinite(value) or int(value) != value or value < 1:
         raise ValueError(f"max_cycles must be a positive integer, got {value!r}")
     return int(value)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import itertools
 from pathlib import Path
 
 import matplotlib
@@ -13,10 +14,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 from sb3_tennis.score import SOLVED_MEAN, ScoreTracker  # noqa: E402
 
 
-def read_scores(csv_path: str | Path) -> dict[str, list[float]]:
-    """The columns of a run's ``scores.csv`` as lists of floats."""
+def read_scores(csv_path: str | Path, episodes: int | None = None) -> dict[str, list[float]]:
+    """The columns of a run's ``scores.csv`` as lists of floats; with ``episodes``, of its first
+    ``episodes`` rows only (a checkpoint's: a row cut short by a kill after it is not read)."""
     with open(csv_path, newline="") as f:
-        rows = list(csv.DictReader(f))
+        rows = list(itertools.islice(csv.DictReader(f), episodes))
     return {key: [float(r[key]) for r in rows] for key in (rows[0].keys() if rows else ())}
 
 

@@ -13,6 +13,7 @@ the scores file. Used by the training command, evaluate, tune.py and the benchma
       checkpoint/
         state.json         the manifest: counters, the generation's folder, each file's size and sha256
         000007/            the generation it names: model(s) and replay buffer(s)
+      .train.lock          locked while a process trains the folder (Run.claimed): one at a time
 
 A checkpoint is written as a whole: its files go into a new generation folder, are flushed to disk,
 and only then does ``state.json``, replaced atomically, name them; the previous generation is deleted
@@ -24,6 +25,7 @@ atomically too (a temporary file renamed into place).
 from __future__ import annotations
 
 import csv
+import fcntl
 import hashlib
 import io
 import itertools
@@ -31,7 +33,8 @@ import json
 import os
 import platform
 import shutil
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -172,6 +175,22 @@ class Run:
                 f"run folder {str(self.dir)!r} already holds {self.describe()}: continue it with "
                 f"--resume {self.dir}, train into another --out, or replace it with --overwrite"
             )
+
+    @contextmanager
+    def claimed(self) -> Iterator[None]:
+        """Hold the folder for this process while it trains: another process that tries to train
+        it meanwhile (a second command with the same ``--out``, a second ``--resume``) is refused.
+        An ``flock`` on ``.train.lock``, which ends with the block or with the process."""
+        self.dir.mkdir(parents=True, exist_ok=True)
+        with open(self.dir / ".train.lock", "w") as lock:
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise ValueError(
+                    f"run folder {str(self.dir)!r} is being trained by another process: wait for it to "
+                    "end, or train into another --out"
+                ) from None
+            yield
 
     def clear(self) -> None:
         """Delete the run's own files (the layout above) and nothing else, for a new run in its place."""

@@ -298,138 +298,140 @@ def train(
     total = int(setup.total_timesteps if setup.total_timesteps is not None else hp.n_timesteps or 1_000_000)
     th.set_num_threads(1)  # small networks: one thread is fastest on a 2-core machine
 
-    envs = [
-        view.build(setup.obs, hp.env_kwargs, setup.seed + 1000 * i, hp.n_envs, hp.env_wrappers, model=i)
-        for i in range(view.models)
-    ]
     model_callbacks = []  # per model: the entry's callbacks (they act on their model)
-    for _ in envs:
+    for _ in range(view.models):
         own = build_callbacks(hp)
         if setup.view == "selfplay" and not any(isinstance(c, SelfPlayCallback) for c in own):
             own.append(SelfPlayCallback(every=10_000))
         model_callbacks.append(own)
-
-    if resume is not None:
-        models, state = run.load_checkpoint(algo_class, envs)
-        tracker = ScoreTracker()
-        for score in run.restore_scores(state):
-            tracker.add(score)
-        run.write_setup({**run.read(), "setup": vars(setup)})  # the new budget, caps and stop rule
-        score_cb = TennisScoreCallback(
-            setup.stop_on_solved,
-            csv_path=run.scores_csv,
-            tracker=tracker,
-            time_offset=state["wall_clock"],
-            env_steps=state["env_steps"],
-        )
-    else:
-        models = []
-        for i, env in enumerate(envs):
-            kwargs = copy.deepcopy(hp.algo_kwargs)
-            try:
-                models.append(
-                    algo_class(
-                        hp.policy,
-                        env,
-                        seed=setup.seed + i,
-                        tensorboard_log=str(run.tb),
-                        device="cpu",
-                        verbose=0,
-                        **kwargs,
-                    )
-                )
-            except (TypeError, ValueError) as e:
-                raise ValueError(f"bad hyperparameters for {setup.algo}: {e}") from e
-        if overwrite:
-            run.clear()
-        court = court_settings(hp).kwargs()
-        run.write_setup({"setup": vars(setup), "entry": entry_name, "hyperparams": entry, "court": court})
-        score_cb = TennisScoreCallback(setup.stop_on_solved, csv_path=run.scores_csv)
-    score_cb.verbose = verbose
-    caps = StopAtCaps(score_cb, setup.max_episodes, setup.max_seconds)
-    if len(models) == 1:
-        learner: Any = models[0]
-        own_callbacks = model_callbacks[0]
-    else:
-        learner = IndependentLearners(models, setup.phase_steps, model_callbacks)
-        own_callbacks = []
-    gradient_steps = lambda: sum(int(m._n_updates) for m in models)  # noqa: E731
-
-    def counters() -> dict[str, Any]:
-        return {
-            "env_steps": score_cb.env_steps,
-            "episodes": score_cb.tracker.episodes,
-            "wall_clock": score_cb.wall_clock(),
-            "gradient_steps": gradient_steps(),
-        }
-
-    def checkpoint() -> None:
-        score_cb.flush()
-        run.save_checkpoint(models, counters())
-
-    def finish() -> None:
-        """The checkpoint and the models where training stopped, and the learning curve."""
-        score_cb.close()  # scores.csv, also when learn() raised (SB3 then skips on_training_end)
-        checkpoint()
-        run.save_models(models)
-        if run.scores_csv.exists():
-            from sb3_tennis.plot import plot_scores
-
-            title = f"{setup.view} view, {setup.algo.upper()}, seed {setup.seed}"
-            plot_scores(run.scores_csv, run.scores_png, title)
-
-    if resume is None:
-        checkpoint()
-    start = time.perf_counter()
-    run_callbacks = [score_cb, StopOnSignal(), caps, CheckpointEvery(checkpoint, CHECKPOINT_EVERY)]
-    with stop_signals() as stop:
+    envs = [
+        view.build(setup.obs, hp.env_kwargs, setup.seed + 1000 * i, hp.n_envs, hp.env_wrappers, model=i)
+        for i in range(view.models)
+    ]
+    models = []
+    for i, env in enumerate(envs if resume is None else []):  # a resumed run's come from its checkpoint
+        kwargs = copy.deepcopy(hp.algo_kwargs)
         try:
-            learner.learn(
-                max(total - learner.num_timesteps, 0),
-                callback=CallbackList([*run_callbacks, *own_callbacks, *(callbacks or [])]),
-                progress_bar=progress_bar,
-                tb_log_name="run",
-                reset_num_timesteps=resume is None,
-            )
-        except Interrupted:
-            raise  # a second Ctrl-C or SIGTERM: out at once, the last complete checkpoint stays
-        except BaseException as error:
-            try:
-                finish()  # the run as it was at the error
-            except Exception as e:  # ... but the error that stopped training is the one shown
-                print(f"warning: the run could not be saved after {error!r}: {e!r}", file=sys.stderr)
-            raise
-        finish()
-        if stop.signum is not None:
-            if verbose:
-                print(
-                    f"{signal.Signals(stop.signum).name}: stopped at {learner.num_timesteps} "
-                    f"timesteps; checkpoint and models saved in {run.dir}. Continue: python -m "
-                    f"sb3_tennis.train --resume {run.dir}",
-                    file=sys.stderr,
+            models.append(
+                algo_class(
+                    hp.policy,
+                    env,
+                    seed=setup.seed + i,
+                    tensorboard_log=str(run.tb),
+                    device="cpu",
+                    verbose=0,
+                    **kwargs,
                 )
-            raise Interrupted(stop.signum)
-    t = score_cb.tracker
-    stopped_by = "solved" if setup.stop_on_solved and t.solved else caps.reached
-    summary = {
-        "run": str(run.dir),
-        "view": setup.view,
-        "algo": setup.algo,
-        "obs": setup.obs,
-        "seed": setup.seed,
-        "solved_at": t.solved_at,
-        "episodes": t.episodes,
-        "env_steps": score_cb.env_steps,
-        "timesteps": int(learner.num_timesteps),
-        "gradient_steps": gradient_steps(),
-        "wall_clock": round(score_cb.wall_clock(), 1),
-        "this_session_s": round(time.perf_counter() - start, 1),
-        "best_mean": None if t.best_mean == float("-inf") else round(t.best_mean, 4),
-        "stopped_by": stopped_by or ("budget" if learner.num_timesteps >= total else "callback"),
-        "machine": machine(),
-    }
-    run.write_summary(summary)
-    return summary
+            )
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"bad hyperparameters for {setup.algo}: {e}") from e
+
+    with run.claimed():  # from its first write on, no other process trains this folder
+        if resume is not None:
+            models, state = run.load_checkpoint(algo_class, envs)
+            tracker = ScoreTracker()
+            for score in run.restore_scores(state):
+                tracker.add(score)
+            run.write_setup({**run.read(), "setup": vars(setup)})  # the new budget, caps and stop rule
+            score_cb = TennisScoreCallback(
+                setup.stop_on_solved,
+                csv_path=run.scores_csv,
+                tracker=tracker,
+                time_offset=state["wall_clock"],
+                env_steps=state["env_steps"],
+            )
+        else:
+            run.refuse_if_taken(overwrite)  # again: another process may have taken it meanwhile
+            if overwrite:
+                run.clear()
+            court = court_settings(hp).kwargs()
+            run.write_setup({"setup": vars(setup), "entry": entry_name, "hyperparams": entry, "court": court})
+            score_cb = TennisScoreCallback(setup.stop_on_solved, csv_path=run.scores_csv)
+        score_cb.verbose = verbose
+        caps = StopAtCaps(score_cb, setup.max_episodes, setup.max_seconds)
+        if len(models) == 1:
+            learner: Any = models[0]
+            own_callbacks = model_callbacks[0]
+        else:
+            learner = IndependentLearners(models, setup.phase_steps, model_callbacks)
+            own_callbacks = []
+        gradient_steps = lambda: sum(int(m._n_updates) for m in models)  # noqa: E731
+
+        def counters() -> dict[str, Any]:
+            return {
+                "env_steps": score_cb.env_steps,
+                "episodes": score_cb.tracker.episodes,
+                "wall_clock": score_cb.wall_clock(),
+                "gradient_steps": gradient_steps(),
+            }
+
+        def checkpoint() -> None:
+            score_cb.flush()
+            run.save_checkpoint(models, counters())
+
+        def finish() -> None:
+            """The checkpoint and the models where training stopped, and the learning curve."""
+            score_cb.close()  # scores.csv, also when learn() raised (SB3 then skips on_training_end)
+            checkpoint()
+            run.save_models(models)
+            if run.scores_csv.exists():
+                from sb3_tennis.plot import plot_scores
+
+                title = f"{setup.view} view, {setup.algo.upper()}, seed {setup.seed}"
+                plot_scores(run.scores_csv, run.scores_png, title)
+
+        if resume is None:
+            checkpoint()
+        start = time.perf_counter()
+        run_callbacks = [score_cb, StopOnSignal(), caps, CheckpointEvery(checkpoint, CHECKPOINT_EVERY)]
+        with stop_signals() as stop:
+            try:
+                learner.learn(
+                    max(total - learner.num_timesteps, 0),
+                    callback=CallbackList([*run_callbacks, *own_callbacks, *(callbacks or [])]),
+                    progress_bar=progress_bar,
+                    tb_log_name="run",
+                    reset_num_timesteps=resume is None,
+                )
+            except Interrupted:
+                raise  # a second Ctrl-C or SIGTERM: out at once, the last complete checkpoint stays
+            except BaseException as error:
+                try:
+                    finish()  # the run as it was at the error
+                except Exception as e:  # ... but the error that stopped training is the one shown
+                    print(f"warning: the run could not be saved after {error!r}: {e!r}", file=sys.stderr)
+                raise
+            finish()
+            if stop.signum is not None:
+                if verbose:
+                    print(
+                        f"{signal.Signals(stop.signum).name}: stopped at {learner.num_timesteps} "
+                        f"timesteps; checkpoint and models saved in {run.dir}. Continue: python -m "
+                        f"sb3_tennis.train --resume {run.dir}",
+                        file=sys.stderr,
+                    )
+                raise Interrupted(stop.signum)
+        t = score_cb.tracker
+        stopped_by = "solved" if setup.stop_on_solved and t.solved else caps.reached
+        summary = {
+            "run": str(run.dir),
+            "view": setup.view,
+            "algo": setup.algo,
+            "obs": setup.obs,
+            "seed": setup.seed,
+            "solved_at": t.solved_at,
+            "episodes": t.episodes,
+            "env_steps": score_cb.env_steps,
+            "timesteps": int(learner.num_timesteps),
+            "gradient_steps": gradient_steps(),
+            "wall_clock": round(score_cb.wall_clock(), 1),
+            "this_session_s": round(time.perf_counter() - start, 1),
+            "best_mean": None if t.best_mean == float("-inf") else round(t.best_mean, 4),
+            "stopped_by": stopped_by or ("budget" if learner.num_timesteps >= total else "callback"),
+            "machine": machine(),
+        }
+        run.write_summary(summary)
+        return summary
 
 
 RESUME_FLAGS = ("view", "algo", "obs", "seed", "config", "out", "phase_steps")  # refused with --resume

@@ -327,11 +327,14 @@ def sample_params(trial: optuna.Trial, setup: StudySetup) -> dict[str, Any]:
     return SAMPLE_PARAMS[setup.algo](trial, setup.view)
 
 
-def build_entry(view: str, algo: str, params: dict[str, Any]) -> dict[str, Any]:
-    """The view's zoo entry of the project (if it has one) with ``params`` put in: sampled env
-    kwargs are merged, the noise callback is replaced, the update schedules are dropped (the trial
-    samples ``gradient_steps``), other callbacks (self-play) are kept."""
-    entry = project_entry(view, algo) or {"n_timesteps": 2_000_000, "policy": "MlpPolicy"}
+def build_entry(
+    view: str, algo: str, params: dict[str, Any], base: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """``base`` (default: the view's zoo entry of the project, if it has one) with ``params`` put in:
+    sampled env kwargs are merged, the noise callback is replaced, the update schedules are dropped
+    (the trial samples ``gradient_steps``), other callbacks (self-play) are kept."""
+    base = base if base is not None else project_entry(view, algo)
+    entry = json.loads(json.dumps(base)) if base else {"n_timesteps": 2_000_000, "policy": "MlpPolicy"}
     params = json.loads(json.dumps(params))
     if "env_kwargs" in params:
         entry["env_kwargs"] = {**(entry.get("env_kwargs") or {}), **params.pop("env_kwargs")}
@@ -429,8 +432,9 @@ class StudySetup:
     max_seconds: float | None = None  # of training per seed
     objective: str = OBJECTIVE
     space: str = "wide"  # SPACES: the algorithm's wide space, or the levers of the view's entry
-    entry: dict[str, Any] | None = None  # --space entry: the zoo entry searched around, as it was
+    entry: dict[str, Any] | None = None  # the view's zoo entry as it was: searched around, or the base
     reports_per_seed: int = 1  # reports to the pruner per seed (1: at its end only, as older studies)
+    seed: int | None = None  # every trial trains seeds seed, seed + 1, ... (None: not yet known)
 
     @classmethod
     def stored(cls, record: dict[str, Any]) -> StudySetup:
@@ -467,7 +471,7 @@ class StudySetup:
 def run_trial(trial: optuna.Trial, setup: StudySetup, seed: int, folder: Path) -> float:
     """Train the trial's entry through the training command; the objective's value."""
     mark_worker(trial)  # first: a worker killed from here on is found dead
-    entry = build_entry(setup.view, setup.algo, sample_params(trial, setup))
+    entry = build_entry(setup.view, setup.algo, sample_params(trial, setup), setup.entry)
     trial.set_user_attr("entry", entry)
     trials = folder / "trials"
     trials.mkdir(parents=True, exist_ok=True)
@@ -649,8 +653,18 @@ def open_study(
         raise TuneError(
             f"study {name!r} exists and maximises; tune.py's studies minimise: pick another --study-name"
         )
-    wanted = asdict(setup)
     stored = None if created else wait_for_setup(study)
+    if stored is not None:  # an older tune.py's study: what it did not record, recorded now
+        older = dict(stored)
+        if stored.get("seed") is None:  # its trials' first seed
+            stored = {**stored, "seed": trials_first_seed(study, setup.seed)}
+        if stored.get("space", "wide") == "wide" and stored.get("entry") is None:
+            stored = {**stored, "entry": setup.entry}  # the base of its trials from now on
+        if stored != older and setup.seed is not None:  # a report (no seed) writes nothing
+            study.set_user_attr("setup", stored)
+    if stored is not None and setup.seed is None:  # a report on the study's own setup
+        setup = replace(setup, seed=stored["seed"])
+    wanted = asdict(setup)
     if stored is None:
         if not created and study.get_trials(deepcopy=False):
             raise TuneError(
@@ -666,6 +680,15 @@ def open_study(
         baseline = entry_values(setup.entry or {}, setup.algo)
         study.enqueue_trial(baseline, user_attrs={"baseline": True}, skip_if_exists=True)
     return study
+
+
+def trials_first_seed(study: optuna.Study, default: int | None) -> int | None:
+    """The first seed the study's trials trained (``runs[0]["seed"]`` of its first trial with a
+    run), or ``default`` if none has trained yet."""
+    for trial in study.get_trials(deepcopy=False):
+        if runs := trial.user_attrs.get("runs"):
+            return int(runs[0]["seed"])
+    return default
 
 
 def wait_for_setup(study: optuna.Study, seconds: float | None = None) -> dict[str, Any] | None:
@@ -688,7 +711,7 @@ def setup_changes(old: dict[str, Any], new: dict[str, Any]) -> str:
             continue
         if k == "entry" and isinstance(old.get(k), dict) and isinstance(v, dict):
             keys = sorted(key for key in {*old[k], *v} if old[k].get(key) != v.get(key))
-            shown.append("entry (the zoo entry searched around) changed: " + ", ".join(
+            shown.append("entry (the study's zoo entry) changed: " + ", ".join(
                 f"{key} {old[k].get(key)!r} -> {v.get(key)!r}" for key in keys
             ))  # fmt: skip
         else:
@@ -821,7 +844,7 @@ def export_entry(study: optuna.Study, trial: optuna.trial.FrozenTrial, setup: St
     entry = trial.user_attrs.get("entry")
     if entry is None:  # a trial added by hand: rebuild its entry from its parameters
         entry = build_entry(
-            setup.view, setup.algo, sample_params(optuna.trial.FixedTrial(trial.params), setup)
+            setup.view, setup.algo, sample_params(optuna.trial.FixedTrial(trial.params), setup), setup.entry
         )
     header = (
         f"# {setup.algo.upper()} on the {setup.view} view ({setup.obs} observations), tuned by tune.py:\n"
@@ -969,11 +992,12 @@ def check_args(args: argparse.Namespace) -> StudySetup:
             )
         entry_values(entry, args.algo)
     else:
-        entry = None
+        entry = project_entry(args.view, args.algo)  # the base of every trial's entry
     max_seconds = None if args.max_minutes is None else 60.0 * args.max_minutes
     return StudySetup(
         args.view, args.algo, args.obs, args.n_timesteps, args.seeds_per_trial, max_seconds,
         space=args.space, entry=entry, reports_per_seed=args.reports_per_seed or REPORTS_PER_SEED,
+        seed=args.seed,
     )  # fmt: skip
 
 
@@ -1006,6 +1030,9 @@ def tune(argv: list[str] | None = None) -> dict[str, Any]:
         setup = replace(setup, reports_per_seed=StudySetup.stored(stored).reports_per_seed)
     pruner = make_pruner(args.pruner, args.n_startup_trials, setup.seeds, setup.reports_per_seed)
     study = open_study(storage, name, setup, sampler, pruner)
+    setup = StudySetup.stored(study.user_attrs["setup"])  # the study's own, as recorded
+    if setup.seed is None:  # a report on an older study, which records no seed: its trials'
+        setup = replace(setup, seed=trials_first_seed(study, None))
     if not heartbeat_enabled(storage) and args.n_trials:
         for number, queued in fail_dead_workers(study, storage, args.max_retry).items():
             again = "queued again" if queued else f"{args.max_retry} retries already: not queued again"
@@ -1040,7 +1067,7 @@ def tune(argv: list[str] | None = None) -> dict[str, Any]:
                 started.append(trial.number)
                 if stop.signum is not None:  # the signal came between two trials: train nothing
                     raise Interrupted(stop.signum)
-                return run_trial(trial, setup, args.seed, folder)
+                return run_trial(trial, setup, setup.seed, folder)
 
             try:
                 study.optimize(

@@ -139,6 +139,9 @@ def test_an_unfinished_run_continues_from_its_checkpoint(tmp_path, spy):
     assert first["status"] == "capped" and first["timesteps"] == 200 and first["resumes"] == 0
     assert first["machine"] == machine()  # the CPU of its summary: the row says where it ran
     lines = (folder / "scores.csv").read_text().splitlines()
+    with open(folder / "scores.csv", "a") as f:
+        f.write("999,3")  # a row cut short by a kill after the checkpoint: neither read nor kept
+    assert cs.read_run(folder) == first
 
     assert cs.launch(setup, 0, tmp_path, caps=cs.Caps(400), **quiet) == "resumed"  # a higher cap: it goes on
     assert spy[-1] == {"resume": folder, "progress_bar": False, "verbose": 0}  # caps: the setup's own

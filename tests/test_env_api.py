@@ -219,8 +219,8 @@ def test_bad_seeds_actions_and_max_cycles_are_refused_naming_the_value(env):
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"actions must be a dict \{agent: action\} .* got a list"):
         env.step([np.zeros(2), np.zeros(2)])
-    for bad in (0, -1, 2.5):
-        with pytest.raises(ValueError, match=f"max_cycles must be a positive integer, got {bad}"):
+    for bad in (0, -1, 2.5, "x", float("inf")):
+        with pytest.raises(ValueError, match=f"max_cycles must be a positive integer, got {bad!r}"):
             env.max_cycles = bad
     assert env.max_cycles == 1001
     env.max_cycles = 5

@@ -162,7 +162,7 @@ def test_a_run_queued_again_keeps_the_grid_order_and_an_interrupt_anywhere_queue
 
     monkeypatch.setattr(ms, "launch", launch)  # no training: the test is about the order
     monkeypatch.setattr(ms, "read_run", lambda folder: dict.fromkeys(ms.CSV_COLUMNS, 1))
-    monkeypatch.setattr(ms, "read_scores", lambda path: {"score": []})
+    monkeypatch.setattr(ms, "read_scores", lambda path, episodes=None: {"score": []})
     with pytest.raises(KeyboardInterrupt):
         ms.work(study, storage, tmp_path / "out", Caps(400), 0, True, log=lambda s: None)
     assert ms.progress(study)["waiting"] == {("shared-ddpg", 0)}
@@ -177,7 +177,7 @@ def test_a_worker_with_max_runs_stops_between_runs_and_the_next_worker_goes_on(t
     launched = []
     monkeypatch.setattr(ms, "launch", lambda bench, seed, *a, **k: launched.append((bench.name, seed)))
     monkeypatch.setattr(ms, "read_run", lambda folder: dict.fromkeys(ms.CSV_COLUMNS, 1))
-    monkeypatch.setattr(ms, "read_scores", lambda path: {"score": []})
+    monkeypatch.setattr(ms, "read_scores", lambda path, episodes=None: {"score": []})
     logged = []
     assert ms.work(study, storage, tmp_path / "out", Caps(400), 0, True, log=logged.append, max_runs=2) == 2
     assert launched == ms.points(study)[:2] and "its --max-runs" in logged[-1]

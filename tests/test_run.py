@@ -8,6 +8,8 @@ import multiprocessing
 import os
 import shutil
 import signal
+import subprocess
+import sys
 import time
 import zipfile
 from pathlib import Path
@@ -97,6 +99,47 @@ def test_a_new_run_refuses_a_folder_that_holds_one_and_overwrite_replaces_it(run
     assert json.loads(capsys.readouterr().out.splitlines()[-1])["timesteps"] == 100
     state = Run(run_copy).checkpoint_state(verify=True)
     assert state["timesteps"] == [100] and len(lines(run_copy / "scores.csv")) - 1 == state["episodes"]
+
+
+HOLD = (  # another process that trains a folder: it holds it, as train() does
+    "import sys, time; from sb3_tennis.run import Run; held = Run(sys.argv[1]).claimed(); held.__enter__(); "
+    "print(1, flush=True); time.sleep(60)"
+)
+
+
+def test_a_folder_another_process_trains_is_refused_to_a_new_run_and_to_a_resume(run_copy, tmp_path):
+    new = tmp_path / "new"
+    argv = [
+        "--view",
+        "joint",
+        "--algo",
+        "ddpg",
+        "--config",
+        tiny_config(tmp_path),
+        "--total-timesteps",
+        "100",
+    ]
+    argv += ["--no-progress-bar"]
+    for folder in (new, run_copy):
+        holder = subprocess.Popen(
+            [sys.executable, "-c", HOLD, str(folder)], stdout=subprocess.PIPE, text=True
+        )
+        try:
+            assert holder.stdout.readline().strip() == "1"  # it holds the folder, as a training does
+            before = files_of(folder)
+            with pytest.raises(SystemExit, match=f"{folder}' is being trained by another process"):
+                if folder == new:
+                    main([*argv, "--out", str(new)])
+                else:
+                    main(
+                        ["--resume", str(run_copy), "--total-timesteps", str(2 * BUDGET), "--no-progress-bar"]
+                    )
+            assert files_of(folder) == before
+        finally:
+            holder.kill()
+            holder.wait()
+    main([*argv, "--out", str(new)])  # the holder is gone: its lock with it
+    assert Run(new).checkpoint_state(verify=True)["timesteps"] == [100]
 
 
 @pytest.mark.parametrize(

@@ -150,9 +150,14 @@ def test_parse_expression_is_safe():
         "activation_fn": th.nn.Tanh,
     }
     assert parse_expression("dict(net_arch=dict(pi=[64], qf=[400, 300]))")["net_arch"]["qf"] == [400, 300]
-    for bad in ["__import__('os').system('true')", "dict(a=open('x'))", "nn.Module", "[1, 2"]:
+    assert parse_expression("dict(a=-1.5, b=[-2])") == {"a": -1.5, "b": [-2]}
+    for bad in ["__import__('os').system('true')", "dict(a=open('x'))", "nn.Module", "[1, 2", "{**a}"]:
         with pytest.raises(ValueError, match="cannot"):
             parse_expression(bad)
+    with pytest.raises(ValueError, match="cannot negate 'a' .*: not a number"):
+        parse_expression("dict(net_arch=-'a')")
+    with pytest.raises(ValueError, match="dict\\(\\) takes name=value keywords only"):
+        parse_expression("dict(net_arch=[64], **{'x': 1})")
 
 
 def test_resolve_rejects_unknown_keys_and_reads_schedules():
@@ -291,23 +296,23 @@ def test_evaluate_plays_the_trained_policies(tmp_path, view):
         load_court_policy(tmp_path)
 
 
-FUNCTION = "is a builtin_function_or_method, not a subclass of"
+FUNCTION = "is a function, not a subclass of"
+UNTRUSTED = "is not in a package a config may import from: sb3_tennis, stable_baselines3"
 POPEN = [{"subprocess.Popen": {"args": ["touch", "pwned"]}}]
+SET_SEED = "stable_baselines3.common.utils.set_random_seed"
 
 
 @pytest.mark.parametrize(
     "key, value, message",
     [
-        (
-            "callback",
-            [{"os.system": {"command": "touch pwned"}}],
-            f"'os.system' {FUNCTION} stable_baselines3's",
-        ),
-        ("callback", "builtins.print", f"'builtins.print' {FUNCTION} stable_baselines3's BaseCallback"),
+        ("callback", [{"os.system": {"command": "touch pwned"}}], f"'os.system' {UNTRUSTED}"),
+        ("callback", "builtins.print", f"'builtins.print' {UNTRUSTED}"),
+        ("callback", "pwn.Callback", f"'pwn.Callback' {UNTRUSTED}"),  # pwn.py is never imported
+        ("callback", SET_SEED, f"{FUNCTION} stable_baselines3's BaseCallback"),
         ("callback", ["sb3_tennis.callbacks.CSV_FIELDS"], "'sb3_tennis.callbacks.CSV_FIELDS' is a tuple"),
-        ("env_wrapper", POPEN, "is the class Popen, not a subclass of gymnasium.Wrapper"),
+        ("env_wrapper", POPEN, f"'subprocess.Popen' {UNTRUSTED}"),
         ("env_wrapper", "sb3_tennis.callbacks.TennisScoreCallback", "the class TennisScoreCallback, not"),
-        ("replay_buffer_class", "os.system", f"'os.system' {FUNCTION} stable_baselines3's ReplayBuffer"),
+        ("replay_buffer_class", SET_SEED, f"{FUNCTION} stable_baselines3's ReplayBuffer"),
         ("replay_buffer_class", 5, "5 is not a class name"),
         (
             "callback",
@@ -318,6 +323,8 @@ POPEN = [{"subprocess.Popen": {"args": ["touch", "pwned"]}}]
 )
 def test_configs_name_classes_of_the_right_kind_only(tmp_path, monkeypatch, key, value, message):
     monkeypatch.chdir(tmp_path)
+    (tmp_path / "pwn.py").write_text("open('pwned', 'w').close()\nclass Callback: pass\n")
+    monkeypatch.syspath_prepend(str(tmp_path))  # importable: only the config's rule keeps it out
     message = f"{key}: .*{message}"
     with pytest.raises(ValueError, match=message):
         resolve({key: value}, DDPG)
@@ -325,6 +332,40 @@ def test_configs_name_classes_of_the_right_kind_only(tmp_path, monkeypatch, key,
     with pytest.raises(SystemExit, match=message):  # through the training command: nothing trains
         train_main(["--view", "joint", "--config", config, "--out", str(tmp_path / "run")])
     assert not (tmp_path / "pwned").exists() and not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(
+    "callback, message",
+    [
+        ({"ActionNoiseCallback": {"final_sigma": 0.0, "decay_steps": 0}}, "decay_steps=0; expected a whole"),
+        (
+            {"ActionNoiseCallback": {"sigma": "abc"}},
+            "ActionNoiseCallback: sigma='abc'; expected a number >= 0",
+        ),
+        ({"ActionNoiseCallback": {"dt": -1}}, "dt=-1; expected a number > 0"),
+        ({"UpdatesPerEpisodeCallback": {"updates": "x"}}, "UpdatesPerEpisodeCallback: updates='x'; expected"),
+        ({"GradientStepsCallback": {"schedule": {0: "a"}}}, "schedule=\\{0: 'a'\\}: expected"),
+        ({"GradientStepsCallback": {"schedule": 4}}, "schedule=4: expected"),
+    ],
+)
+def test_bad_callback_arguments_are_refused_before_the_run_folder_is_written(tmp_path, callback, message):
+    ((name, kwargs),) = callback.items()
+    config = tiny_config(tmp_path, callback=[{f"sb3_tennis.callbacks.{name}": kwargs}])
+    with pytest.raises(SystemExit, match=message):
+        train_main(["--view", "shared", "--config", config, "--out", str(tmp_path / "run")])
+    assert not (tmp_path / "run").exists()
+
+
+def test_the_projects_benchmarks_are_trusted_and_another_benchmarks_package_is_not(tmp_path, monkeypatch):
+    from sb3_tennis.config import import_class
+
+    assert import_class("benchmarks.matrix.StopAtEpisode", "callback").__name__ == "StopAtEpisode"
+    (tmp_path / "benchmarks").mkdir()
+    (tmp_path / "benchmarks" / "x.py").write_text(f"open({str(tmp_path / 'pwned')!r}, 'w').close()\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(ValueError, match=f"'benchmarks.x.Y' {UNTRUSTED}"):
+        import_class("benchmarks.x.Y", "callback")
+    assert not (tmp_path / "pwned").exists()
 
 
 def test_classes_of_the_right_kind_are_accepted():

@@ -26,7 +26,7 @@ from optuna.trial import TrialState
 from rl_zoo3.exp_manager import ExperimentManager
 from stable_baselines3 import TD3
 
-from sb3_tennis import storages, tuning, zoo
+from sb3_tennis import config, storages, tuning, zoo
 from sb3_tennis.callbacks import ActionNoiseCallback, UpdatesPerEpisodeCallback, callback_name
 from sb3_tennis.config import accepted_keys, read_entry, resolve
 from sb3_tennis.run import machine
@@ -93,8 +93,9 @@ def test_tiny_study_reports_its_objective_writes_plots_and_export(tiny_study):
         "max_seconds": None,
         "objective": tuning.OBJECTIVE,
         "space": "wide",
-        "entry": None,
+        "entry": tuning.project_entry("shared", "td3"),  # the base of its trials' entries
         "reports_per_seed": 4,
+        "seed": 0,
     }
     trials = study.get_trials()
     assert [t.state for t in trials] == [TrialState.COMPLETE] * 2
@@ -388,8 +389,24 @@ def test_a_study_of_another_setup_is_refused_before_training(tmp_path, monkeypat
     with pytest.raises(SystemExit) as e:  # another search space
         tuning.main(["--study-name", "s", "--space", "entry", "--n-trials", "1", *FAST])
     assert "space='wide' (not 'entry')" in str(e.value.code)
+    with pytest.raises(SystemExit) as e:  # other seeds: trials not comparable with the study's
+        tuning.main(["--study-name", "s", "--algo", "td3", "--seed", "5", "--n-trials", "1", *FAST])
+    assert "seed=0 (not 5)" in str(e.value.code)
     study = optuna.load_study(study_name="s", storage=storages.open_storage(tuning.DEFAULT_STORAGE))
     assert study.trials == [] and not (tmp_path / "studies" / "s" / "trials").exists()
+
+
+def test_an_older_study_without_a_seed_takes_its_trials_first_seed(tmp_path):
+    storage = storages.open_storage(str(tmp_path / "journal.log"))
+    older = dataclasses.asdict(tuning.StudySetup("shared", "td3", "local", BUDGET))
+    del older["seed"]  # as an older tune.py recorded it
+    study = optuna.create_study(storage=storage, study_name="s", direction="minimize")
+    study.set_user_attr("setup", older)
+    study.add_trial(optuna.trial.create_trial(value=1.0, user_attrs={"runs": [{"seed": 100}, {"seed": 101}]}))
+    with pytest.raises(tuning.TuneError, match=r"seed=100 \(not 0\)"):
+        tuning.open_study(storage, "s", tuning.StudySetup("shared", "td3", "local", BUDGET, seed=0))
+    joined = tuning.open_study(storage, "s", tuning.StudySetup("shared", "td3", "local", BUDGET, seed=100))
+    assert joined.user_attrs["setup"]["seed"] == 100
 
 
 def test_a_worker_joining_a_study_being_created_takes_its_creators_setup(tmp_path, monkeypatch):
@@ -713,10 +730,13 @@ def test_a_study_of_an_older_tune_py_is_joined_and_a_changed_entry_refused(tmp_p
     entry = tuning.project_entry("shared", "ddpg")
     argv = ["--study-name", "e", "--algo", "ddpg", "--space", "entry", "--n-trials", "1", *FAST]
     tuning.open_study(storage, "e", tuning.check_args(tuning.parser().parse_args(argv)))
+    wide = ["--study-name", "w", "--algo", "ddpg", "--n-trials", "1", *FAST]  # the entry is its base
+    tuning.open_study(storage, "w", tuning.check_args(tuning.parser().parse_args(wide)))
     monkeypatch.setattr(tuning, "project_entry", lambda view, algo: {**entry, "tau": 0.01})
-    with pytest.raises(SystemExit) as e:
-        tuning.main(argv)
-    assert "entry (the zoo entry searched around) changed: tau 0.005 -> 0.01" in str(e.value.code)
+    for args in (argv, wide):
+        with pytest.raises(SystemExit) as e:
+            tuning.main(args)
+        assert "entry (the study's zoo entry) changed: tau 0.005 -> 0.01" in str(e.value.code)
     assert [t.state for t in optuna.load_study(study_name="e", storage=storage).trials] == [
         TrialState.WAITING
     ]
@@ -862,6 +882,7 @@ def test_a_trial_that_fails_before_its_first_episode_shows_the_real_error(tmp_pa
         return params
 
     monkeypatch.setitem(tuning.SAMPLE_PARAMS, "td3", sample_and_fail)
+    monkeypatch.setattr(config, "TRUSTED_PACKAGES", (*config.TRUSTED_PACKAGES, "tests"))  # its callback's
     summary = tuning.main(["--n-trials", "1", "--pruner", "none", *FAST])
     (trial,) = load(tmp_path, summary).trials
     assert trial.state == TrialState.FAIL

@@ -277,6 +277,8 @@ def test_an_algorithm_without_a_project_config_needs_one_and_configs_run_no_code
         zoo.main([*base, "--algo", "sac"])
     pwn = tmp_path / "pwn.yml"
     pwn.write_text(yaml.safe_dump({joint: {"callback": [{"os.system": {"command": "touch pwned"}}]}}))
-    with pytest.raises(SystemExit, match=r"callback: 'os.system' is a builtin_function_or_method, not a"):
+    with pytest.raises(
+        SystemExit, match=r"callback: 'os.system' is not in a package a config may import from"
+    ):
         zoo.main([*base, "--algo", "td3", "--conf-file", str(pwn)])
     assert not (tmp_path / "pwned").exists() and not list(tmp_path.rglob("*.zip"))

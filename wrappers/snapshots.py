@@ -67,8 +67,9 @@ class SelfPlayCallback(BaseCallback):
 
     def __init__(self, every: int = 10_000, verbose: int = 0) -> None:
         super().__init__(verbose)
-        if int(every) != every or every < 1:
-            raise ValueError(f"every must be a positive integer, got {every!r}")
+        number = isinstance(every, (int, float, np.number)) and not isinstance(every, bool)
+        if not (number and float(every).is_integer() and every >= 1):
+            raise ValueError(f"SelfPlayCallback: every must be a positive integer, got {every!r}")
         self.every = int(every)
         self.snapshots = 0
         self._next = self.every
