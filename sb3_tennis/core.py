@@ -340,6 +340,13 @@ OBSERVE_BALL_VELOCITY = False  # the 0.4 build observes the racket's own velocit
 N_COURTS = 1  # courts of the shared view (and of a core) unless told otherwise
 
 
+def clamp_actions(actions: Any) -> np.ndarray:
+    """``actions`` as float64, finite values clamped to [-1, 1] as the court clamps them (so that a
+    finite value beyond float32's range is clamped rather than cast to inf); others are left as they are."""
+    a = np.asarray(actions, dtype=np.float64)
+    return np.where(np.isfinite(a), np.clip(a, -1.0, 1.0), a)
+
+
 def check_max_cycles(value: int) -> int:
     """``max_cycles`` as an int, refused unless it is a positive integer."""
     if not isinstance(value, (int, float, np.integer, np.floating)) or isinstance(value, bool):
@@ -418,6 +425,7 @@ class TennisCourts:
         self.bodies = np.zeros((n, 12), np.float32)
         self.flags = np.zeros((n, 4), np.int64)
         self.flags[:, DONE] = 1  # nothing is served before reset()
+        self.served = np.zeros(n, np.bool_)  # courts reset at least once: the others cannot step
         self.rng = np.zeros(n, np.uint64)
         self.obs = np.zeros((n, 2, OBS_SIZE), np.float32)
         self.returns = np.zeros((n, 2), np.float64)
@@ -465,22 +473,26 @@ class TennisCourts:
             self.bodies, self.flags, self.rng, self.obs, self.returns, mask,
             self.observe_ball_velocity,
         )  # fmt: skip
+        self.served |= mask
         return self.obs.copy()
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Advance every court by one env step (5 physics steps) with ``actions`` of shape
         ``(N, 2, 2)``. Returns ``(obs, rewards, terminated, truncated)``.
 
-        Finite actions are clamped to [-1, 1]. Non-finite actions, a wrong shape, or (without
-        autoreset) a finished court raise ``ValueError`` and nothing is simulated.
+        Finite actions are clamped to [-1, 1]. Non-finite actions, a wrong shape, a court never
+        served by :meth:`reset`, or (without autoreset) a finished court raise ``ValueError`` and
+        nothing is simulated.
         """
         actions = np.asarray(actions)
+        if not self.served.all():
+            raise ValueError(f"court {int(np.argmin(self.served))} was never served: call reset() first")
         if actions.shape != self._actions.shape:
             raise ValueError(
                 f"actions have shape {actions.shape}, expected {self._actions.shape} "
                 "(courts, agents, action components)"
             )
-        self._actions[...] = actions
+        self._actions[...] = clamp_actions(actions)
         code = _step_kernel(
             self.bodies, self.flags, self.rng, self.obs, self.returns, self._actions,
             self.rewards, self.terminated, self.truncated, self.final_obs, self.final_returns,

@@ -23,7 +23,7 @@ import numpy as np
 from sb3_tennis import pretrained
 from sb3_tennis.core import CourtSettings
 from sb3_tennis.run import Run
-from sb3_tennis.score import episode_score
+from sb3_tennis.score import episode_score, reaches
 from sb3_tennis.tennis import AGENTS
 from sb3_tennis.video import check_video_path
 from sb3_tennis.wrappers.common import agent_observations
@@ -60,10 +60,16 @@ def run_court(run: Run) -> CourtSettings:
 
 
 def model_court(path: Path) -> CourtSettings:
-    """The court a model file was trained on: its record if it is a shipped policy, else the default."""
+    """The court a model file was trained on: its record if it is a shipped policy, the run.yml of
+    the run folder it lies in (``RUN/model.zip``, ``RUN/checkpoint/<generation>/model.zip``), else
+    the default."""
     try:
         meta = pretrained.read_info(path)
     except ValueError:
+        parent = path.resolve().parent
+        for folder in (parent, parent.parent.parent) if parent.parent.name == "checkpoint" else (parent,):
+            if Run(folder).run_yml.is_file():
+                return run_court(Run(folder))
         return CourtSettings()
     if isinstance(meta.get("court"), dict):
         return CourtSettings(**meta["court"])
@@ -170,7 +176,7 @@ def main(argv: list[str] | None = None) -> None:
         "mean_score": round(float(np.mean(scores)), 4),
         "min": min(scores),
         "max": max(scores),
-        "solved": bool(np.mean(scores) >= 0.5),
+        "solved": reaches(float(np.mean(scores))),
         "court": (court_of(policy) or CourtSettings()).kwargs(),
     }
     if args.video:

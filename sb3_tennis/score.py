@@ -16,6 +16,11 @@ def episode_score(returns: Iterable[float]) -> float:
     return float(max(returns))
 
 
+def reaches(mean: float, target: float = SOLVED_MEAN) -> bool:
+    """Whether a mean score reaches ``target``: 0.1 + 0.1 + ... is not exactly 0.5 in floats."""
+    return mean >= target - 1e-9
+
+
 class ScoreTracker:
     """Running Tennis scores: the trailing mean over ``window`` episodes and when it first
     reached ``target``.
@@ -65,7 +70,7 @@ class ScoreTracker:
             return False
         mean = self.mean
         self.best_mean = max(self.best_mean, mean)
-        at_target = mean >= self.target - 1e-9  # 0.1 + 0.1 + ... is not exactly 0.5 in floats
+        at_target = reaches(mean, self.target)
         if at_target and self.solved_at is None:
             self.solved_at = self.episodes
         return at_target

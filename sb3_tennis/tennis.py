@@ -12,7 +12,14 @@ from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-from sb3_tennis.core import MAX_CYCLES, OBS_SIZE, OBSERVE_BALL_VELOCITY, TennisCourts, check_max_cycles
+from sb3_tennis.core import (
+    MAX_CYCLES,
+    OBS_SIZE,
+    OBSERVE_BALL_VELOCITY,
+    TennisCourts,
+    check_max_cycles,
+    clamp_actions,
+)
 
 AGENTS = ("player_0", "player_1")
 
@@ -186,7 +193,7 @@ class TennisParallelEnv(ParallelEnv):
                 f"actions must hold one action per agent {list(AGENTS)}; missing {missing}, unknown {unknown}"
             )
         for i, agent in enumerate(AGENTS):
-            a = np.asarray(actions[agent], dtype=np.float32)
+            a = clamp_actions(actions[agent])
             if a.shape != (2,):
                 raise ValueError(
                     f"action for agent {agent!r} has shape {a.shape}, expected (2,): {actions[agent]!r}"

@@ -209,6 +209,24 @@ def test_final_returns_and_steps_under_autoreset():
     assert courts.bodies[0, core.BALL_Y] == np.float32(6.0)  # a new serve
 
 
+def test_a_court_never_served_cannot_step_and_huge_finite_actions_are_clamped():
+    courts = TennisCourts(2, autoreset=True)
+    with pytest.raises(ValueError, match=r"court 0 was never served: call reset\(\) first"):
+        courts.step(np.zeros((2, 2, 2)))
+    courts.reset(seed=0, courts=[0])
+    with pytest.raises(ValueError, match="court 1 was never served"):
+        courts.step(np.zeros((2, 2, 2)))
+    huge, one = TennisCourts(1, autoreset=True), TennisCourts(1, autoreset=True)
+    huge.reset(seed=4), one.reset(seed=4)
+    for _ in range(30):  # beyond float32's range, yet finite: clamped to 1, as any value above 1
+        assert [x.tolist() for x in huge.step(np.full((1, 2, 2), 1e39))] == [
+            x.tolist() for x in one.step(np.ones((1, 2, 2)))
+        ]
+    env = tennis_v0.parallel_env()
+    env.reset(seed=0)
+    env.step({"player_0": np.array([1e39, -1e300]), "player_1": np.zeros(2)})  # no error
+
+
 def test_bad_seeds_actions_and_max_cycles_are_refused_naming_the_value(env):
     with pytest.raises(
         ValueError, match=r"seed must be a non-negative integer, a sequence of them or None, got 1.5"

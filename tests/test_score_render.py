@@ -1,11 +1,14 @@
 """Score tracking, rendering and match recording."""
 
+import json
+
 import numpy as np
 import pytest
 from PIL import Image
 
 from sb3_tennis import ScoreTracker, episode_score
 from sb3_tennis.render import HEIGHT, WIDTH, to_pixels
+from sb3_tennis.score import reaches
 from sb3_tennis.tennis import TennisParallelEnv
 from sb3_tennis.video import load_policy, record_match
 
@@ -29,6 +32,17 @@ def test_tracker_solves_on_the_episode_the_trailing_mean_reaches_target():
         t.add(0.0)
     assert t.solved_at == 200  # the first time is kept after a collapse
     assert t.mean == 0.0
+
+
+def test_evaluate_calls_a_mean_solved_as_the_tracker_does(monkeypatch, capsys):
+    from sb3_tennis import evaluate
+
+    scores = [0.4, 0.6] * 50  # a mean of 0.5, summed in floats: 0.49999999999999994
+    assert np.mean(scores) < 0.5 and reaches(float(np.mean(scores))) and not reaches(0.4999)
+    monkeypatch.setattr(evaluate, "load_court_policy", lambda path: None)
+    monkeypatch.setattr(evaluate, "evaluate", lambda policy, episodes, seed: scores)
+    evaluate.main(["pretrained:shared-ddpg"])
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["solved"] is True
 
 
 def test_tracker_needs_a_full_window_and_sums_of_tenths():

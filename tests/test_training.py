@@ -89,6 +89,13 @@ def test_selfplay_opponent_stays_frozen_and_pool_grows_on_schedule():
     assert all(th.equal(frozen[k], v) for k, v in first.policy.state_dict().items())
     assert not all(th.equal(frozen[k], v) for k, v in model.policy.state_dict().items() if k in frozen)
     assert len(pool) == 7
+    # a new callback on a model trained before (a resumed run, whose pool was not saved): one snapshot
+    # at once, then on the schedule from the model's timesteps (not one a step until it catches up)
+    env = make_vec_env(TennisSelfPlayEnv, n_envs=1, seed=0)
+    model.set_env(env)
+    resumed = SelfPlayCallback(every=100)
+    model.learn(150, callback=resumed, reset_num_timesteps=False)  # timesteps 750 -> 900
+    assert resumed.snapshots == 3 and len(env.envs[0].unwrapped.pool) == 3  # at 750, 800 and 900
 
 
 def test_opponent_with_other_spaces_is_refused(tmp_path):
@@ -462,6 +469,12 @@ def test_evaluate_and_the_video_rebuild_the_court_of_the_run(tmp_path, monkeypat
     assert Run(out).read()["court"] == {"max_cycles": 300, "observe_ball_velocity": True}
     policy = evaluate.load_court_policy(out)
     assert policy.court == court
+    generation = Run(out).checkpoint_state()["folder"]  # the run's model files too: their folder's court
+    for model in (out / "model.zip", out / "checkpoint" / generation / "model.zip"):
+        assert evaluate.load_court_policy(model).court == court
+    (tmp_path / "alone").mkdir()
+    (tmp_path / "alone" / "model.zip").write_bytes((out / "model.zip").read_bytes())
+    assert evaluate.load_court_policy(tmp_path / "alone" / "model.zip").court == CourtSettings()
 
     built = []
 

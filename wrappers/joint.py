@@ -94,7 +94,7 @@ class TennisJointEnv(CourtEnv):
         return self._observe(self._serve(seed)), {}
 
     def step(self, action: np.ndarray):
-        action = np.asarray(action, dtype=np.float32)
+        action = np.asarray(action, dtype=np.float64)  # the court clamps it
         if action.shape != (4,):
             raise ValueError(f"action has shape {action.shape}, expected (4,): {action.tolist()}")
         obs, rewards, terminated, truncated, info = self._step_court(action.reshape(2, 2))

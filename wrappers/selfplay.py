@@ -228,10 +228,10 @@ class TennisSelfPlayEnv(CourtEnv):
     def step(self, action: np.ndarray):
         if self._obs is None:
             raise RuntimeError("step() called before reset()")
-        action = np.asarray(action, dtype=np.float32)
+        action = np.asarray(action, dtype=np.float64)  # the court clamps it
         if action.shape != (2,):
             raise ValueError(f"action has shape {action.shape}, expected (2,): {action.tolist()}")
-        actions = np.empty((2, 2), np.float32)
+        actions = np.empty((2, 2), np.float64)
         actions[self.side] = action
         actions[1 - self.side] = self._opponent_action(self._obs[1 - self.side])
         obs, rewards, terminated, truncated, info = self._step_court(actions)

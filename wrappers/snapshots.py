@@ -74,11 +74,21 @@ class SelfPlayCallback(BaseCallback):
         self.snapshots = 0
         self._next = self.every
 
+    def _on_training_start(self) -> None:
+        """A model trained before (a resumed run: its pool of opponents was not saved) gets one
+        snapshot of itself at once, and the next at the next multiple of ``every``."""
+        if self.snapshots == 0 and self.num_timesteps >= self.every:
+            self._snapshot()
+        self._next = max(self._next, (self.num_timesteps // self.every + 1) * self.every)
+
     def _on_step(self) -> bool:
         if self.num_timesteps >= self._next:
             self._next += self.every
-            self.snapshots += 1
-            self.training_env.env_method("add_opponent", FrozenPolicy.from_model(self.model))
-            if self.verbose:
-                print(f"self-play: snapshot {self.snapshots} at step {self.num_timesteps}")
+            self._snapshot()
         return True
+
+    def _snapshot(self) -> None:
+        self.snapshots += 1
+        self.training_env.env_method("add_opponent", FrozenPolicy.from_model(self.model))
+        if self.verbose:
+            print(f"self-play: snapshot {self.snapshots} at step {self.num_timesteps}")
