@@ -78,18 +78,14 @@ def run_copy(trained, tmp_path):
 
 
 # --- one run per folder ---------------------------------------------------------------------------
+def tiny_argv(folder: Path) -> list[str]:
+    """The training command's flags of a 100-timestep run of the joint view (no --out)."""
+    return ["--view", "joint", "--algo", "ddpg", "--config", tiny_config(folder), "--total-timesteps", "100"]
+
+
 def test_a_new_run_refuses_a_folder_that_holds_one_and_overwrite_replaces_it(run_copy, tmp_path, capsys):
     before = files_of(run_copy)
-    argv = [
-        "--view",
-        "joint",
-        "--algo",
-        "ddpg",
-        "--config",
-        tiny_config(tmp_path),
-        "--total-timesteps",
-        "100",
-    ]
+    argv = tiny_argv(tmp_path)
     argv += ["--out", str(run_copy), "--no-progress-bar"]
     held = rf"already holds a trained run of [\d,]+ episodes and {BUDGET} timesteps.*--resume.*--overwrite"
     with pytest.raises(SystemExit, match=held):
@@ -109,16 +105,7 @@ HOLD = (  # another process that trains a folder: it holds it, as train() does
 
 def test_a_folder_another_process_trains_is_refused_to_a_new_run_and_to_a_resume(run_copy, tmp_path):
     new = tmp_path / "new"
-    argv = [
-        "--view",
-        "joint",
-        "--algo",
-        "ddpg",
-        "--config",
-        tiny_config(tmp_path),
-        "--total-timesteps",
-        "100",
-    ]
+    argv = tiny_argv(tmp_path)
     argv += ["--no-progress-bar"]
     for folder in (new, run_copy):
         holder = subprocess.Popen(
