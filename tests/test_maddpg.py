@@ -104,6 +104,25 @@ def test_critic_i_learns_agent_is_own_reward(joint):
     assert abs(q[0].item()) < 0.15  # agent 0 never is
 
 
+def test_sampled_rewards_are_normalised_as_sb3s_replay_buffer_does(joint):
+    model = MADDPG("MlpPolicy", joint, **TINY)
+    fill_buffer(model, reward_agent=1)
+
+    class Normalize:  # the part of VecNormalize the buffer calls
+        def normalize_obs(self, obs):
+            return obs
+
+        def normalize_reward(self, reward):
+            return reward / 4
+
+    raw = model.replay_buffer.sample(64).rewards
+    np.random.seed(0)  # noqa: NPY002 (SB3's buffers sample with NumPy's global generator)
+    plain = model.replay_buffer.sample(64).rewards
+    np.random.seed(0)  # noqa: NPY002
+    scaled = model.replay_buffer.sample(64, env=Normalize()).rewards
+    assert raw.shape == (64, 2) and plain.abs().sum() > 0 and th.equal(scaled, plain / 4)
+
+
 def test_targets_move_by_exactly_tau(joint):
     model = MADDPG("MlpPolicy", joint, tau=0.1, **TINY)
     model.set_logger(configure(None, []))

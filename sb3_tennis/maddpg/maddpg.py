@@ -56,7 +56,7 @@ class MultiAgentReplayBuffer(ReplayBuffer):
             (self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])).reshape(
                 -1, 1
             ),
-            self.agent_rewards[batch_inds, env_indices],
+            self._normalize_reward(self.agent_rewards[batch_inds, env_indices], env),  # VecNormalize's
         )
         return ReplayBufferSamples(*tuple(map(self.to_torch, data)))
 
