@@ -223,7 +223,7 @@ def run_study(args: argparse.Namespace, out: Path) -> None:
     if args.heartbeat_interval < 1 or (args.grace_period is not None and args.grace_period < 1):
         raise ValueError("--heartbeat-interval and --grace-period: expected seconds >= 1")
     name = args.study_name or matrix_study.DEFAULT_STUDY
-    from sb3_tennis.storages import open_storage
+    from sb3_tennis.storages import open_storage, shown_storage
 
     if args.report or args.publish:
         import optuna
@@ -231,7 +231,7 @@ def run_study(args: argparse.Namespace, out: Path) -> None:
         try:
             study = optuna.load_study(study_name=name, storage=open_storage(args.storage))
         except KeyError:
-            raise ValueError(f"no study {name!r} in {args.storage}") from None
+            raise ValueError(f"no study {name!r} in {shown_storage(args.storage)}") from None
         rows = matrix_study.rows(study)
         if args.publish and study.user_attrs["matrix"]["smoke"]:
             raise ValueError(f"study {name!r} is a smoke benchmark: nothing to publish")

@@ -305,13 +305,16 @@ def table(rows: list[dict[str, str]]) -> str:
 
 def rank(rows: list[dict[str, str]], variants: list[str], reps: int | None = None) -> str:
     """The comparison's ranking (``benchmarks.stats``: rliable's IQM of court steps to solve with
-    bootstrap intervals, the probability of improvement) of the given variants' runs."""
+    bootstrap intervals, the probability of improvement) of the given variants' runs; a run that
+    another machine reproduced (the same seed, episodes and steps) counts once."""
     from benchmarks import stats
 
     missing = [v for v in variants if not any(r["variant"] == v for r in rows)]
     if len(variants) < 2 or missing:
         without = f" ({', '.join(missing)}: no runs in levers.csv)" if missing else ""
         raise ValueError(f"--rank takes two or more variants with runs; got {variants}{without}")
+    same_run = lambda r: (r["variant"], r["seed"], r["solved_at"], r["env_steps"], r["gradient_steps"])  # noqa: E731
+    unique = {same_run(r): r for r in rows if r["variant"] in variants}  # a run reproduced elsewhere: once
     runs = [
         {
             "setup": r["variant"],
@@ -319,8 +322,7 @@ def rank(rows: list[dict[str, str]], variants: list[str], reps: int | None = Non
             "env_steps_to_solve": float(r["env_steps"]) if r["solved_at"] else None,
             "env_steps": float(r["env_steps"]),
         }
-        for r in rows
-        if r["variant"] in variants
+        for r in unique.values()
     ]
     return stats.markdown(stats.ranking(runs, variants, reps))
 

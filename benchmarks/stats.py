@@ -4,10 +4,10 @@ bootstrap 95% confidence intervals, performance profiles (the fraction of runs s
 of court steps) and the probability of improvement between setups.
 
 The score of a run is its court steps to solve, lower is better. A run that did not solve within its
-caps counts as ``censor`` court steps: the most court steps any run of the comparison played, so
-that it ranks behind every solved run (its true value is larger still: an IQM with more than a
-quarter of a setup's runs unsolved is a lower bound). One task (Tennis), so the stratified bootstrap
-resamples runs within each setup.
+caps counts as ``censor`` court steps: one more than the most court steps any run of the comparison
+played, so that it ranks behind every solved run, the slowest included (its true value is larger
+still: an IQM with more than a quarter of a setup's runs unsolved is a lower bound). One task
+(Tennis), so the stratified bootstrap resamples runs within each setup.
 """
 
 from __future__ import annotations
@@ -47,8 +47,9 @@ def _interval_estimates(scores: dict[str, Any], func: Any, reps: int, seed: int)
 
 
 def censor(rows: Sequence[dict[str, Any]]) -> float:
-    """Where an unsolved run counts: the most court steps any run played."""
-    return float(max([r["env_steps"] or r["env_steps_to_solve"] or 0 for r in rows] + [1]))
+    """Where an unsolved run counts: one court step more than the most any run played (a run
+    stopped at its solve may be the one that played the most)."""
+    return float(max([r["env_steps"] or r["env_steps_to_solve"] or 0 for r in rows] + [0]) + 1)
 
 
 def steps_to_solve(rows: Sequence[dict[str, Any]], order: Sequence[str]) -> dict[str, np.ndarray]:
@@ -73,7 +74,7 @@ def aggregates(
     reps = reps or REPS
 
     def func(x: np.ndarray) -> np.ndarray:
-        return np.array([metrics.aggregate_iqm(x), metrics.aggregate_median(x)])
+        return np.array([metrics.aggregate_iqm(x), np.median(x)])  # rliable's median is of task means
 
     points, intervals = _interval_estimates(scores, func, reps, seed)
     return {
@@ -115,13 +116,14 @@ def improvement(
 def profiles(
     scores: dict[str, np.ndarray], taus: np.ndarray, reps: int | None = None, seed: int = 0
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """The fraction of each setup's runs solved within tau court steps, for each tau up to the
-    censor, with 95% intervals (rliable's performance profile of the negated steps)."""
+    """The fraction of each setup's runs solved within tau court steps (at most tau), for each tau,
+    with 95% intervals (rliable's performance profile of the negated steps)."""
     library, _ = _rliable()
     reps = reps or REPS
     np.random.seed(seed)  # noqa: NPY002  (create_performance_profile bootstraps with numpy's global one)
     negated = {name: -s for name, s in scores.items()}
-    profile, cis = library.create_performance_profile(negated, -taus, reps=reps)  # runs with -steps > -tau
+    # rliable counts -steps > -(tau + 0.5), which for whole court steps is steps <= tau
+    profile, cis = library.create_performance_profile(negated, -(taus + 0.5), reps=reps)
     return profile, cis
 
 
@@ -150,14 +152,15 @@ def markdown(result: dict[str, Any]) -> str:
     neighbouring pair saying whether the difference is significant."""
     agg, cap = result["aggregates"], result["censor"]
     lines = [
-        f"Court steps to solve (unsolved runs count as {_steps(cap)}, the most any run played); "
+        f"Court steps to solve (unsolved runs count as {_steps(cap)}, one more than any run played); "
         f"IQM and median with stratified-bootstrap {CONFIDENCE:.0%} intervals (rliable).",
         "",
         "| rank | setup | runs | IQM court steps (95% CI) | median court steps (95% CI) |",
         "|---:|---|---:|---:|---:|",
     ]
-    for i, name in enumerate(result["ranked"], 1):
+    for name in result["ranked"]:
         a = agg[name]
+        i = 1 + sum(agg[other]["iqm"] < a["iqm"] for other in agg)  # setups of one IQM share a rank
         iqm = f"{_steps(a['iqm'])} ({_steps(a['iqm_ci'][0])}-{_steps(a['iqm_ci'][1])})"
         med = f"{_steps(a['median'])} ({_steps(a['median_ci'][0])}-{_steps(a['median_ci'][1])})"
         lines.append(f"| {i} | {name} | {a['runs']} | {iqm} | {med} |")
@@ -200,7 +203,7 @@ def plot(
     fig.savefig(paths[-1], dpi=90, bbox_inches="tight")
     plt.close(fig)
 
-    taus = np.linspace(0, result["censor"], PROFILE_POINTS)
+    taus = np.linspace(0, result["censor"] - 1, PROFILE_POINTS)  # up to the most any run played
     profile, cis = profiles(scores, taus, reps)
     fig, ax = plt.subplots(figsize=(7, 4))
     plot_utils.plot_performance_profiles(

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import re
 import socket
 import time
 import warnings
@@ -67,7 +68,8 @@ def open_storage(
         url = sqlalchemy.engine.make_url(spec)
         backend = url.get_backend_name()
     except (ArgumentError, ValueError) as e:
-        raise StorageError(f"malformed storage URL {spec!r}: {e}") from e
+        shown = shown_storage(spec)
+        raise StorageError(f"malformed storage URL {shown!r}: {str(e).replace(spec, shown)}") from None
     shown = url.render_as_string(hide_password=True)
     if backend not in ("sqlite", "postgresql", "mysql"):
         raise StorageError(
@@ -198,8 +200,12 @@ def storage_file(spec: str) -> Path | None:
 
 
 def shown_storage(spec: str) -> str:
+    """``spec`` as messages show it: a URL's password as ``***``, in a URL that does not parse too."""
     if "://" not in spec:
         return spec
     import sqlalchemy
 
-    return sqlalchemy.engine.make_url(spec).render_as_string(hide_password=True)
+    try:
+        return sqlalchemy.engine.make_url(spec).render_as_string(hide_password=True)
+    except (sqlalchemy.exc.ArgumentError, ValueError):
+        return re.sub(r"(://[^:/@]*):[^@]*@", r"\1:***@", spec)

@@ -177,6 +177,8 @@ class TennisExperimentManager(ExperimentManager):
         for key in ("policy_kwargs", "replay_buffer_kwargs"):
             if isinstance(hyperparams.get(key), str):
                 hyperparams[key] = parse_expression(hyperparams[key])
+        if isinstance(hyperparams.get("replay_buffer_class"), str):  # the class resolve() checked, not eval
+            hyperparams["replay_buffer_class"] = self.entry_hp.algo_kwargs["replay_buffer_class"]
         return hyperparams, saved
 
     def _preprocess_hyperparams(self, hyperparams: dict[str, Any]):
@@ -243,8 +245,17 @@ def create_test_env(
 
 
 # --- the command --------------------------------------------------------------------------------
+PEEKED = ("--algo", "--env", "--conf-file", "--n-envs", "--gym-packages")
+
+
 def _peek(args: list[str]) -> tuple[argparse.Namespace, list[str]]:
-    """The few rl_zoo3 options this entry point looks at, and the others, in order."""
+    """The few rl_zoo3 options this entry point looks at, and the others, in order. An abbreviation
+    of one of them (rl_zoo3 would take ``--conf`` for ``--conf-file``) is refused: unseen here, the
+    default config would be added after it and win."""
+    for arg in args:
+        name = arg.split("=", 1)[0]
+        if name.startswith("--") and (full := [o for o in PEEKED if o.startswith(name) and o != name]):
+            raise ValueError(f"{name}: write {full[0]} in full")
     parser = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
     parser.add_argument("--algo", default="ppo")
     parser.add_argument("--env", default=None)
@@ -272,7 +283,10 @@ def main(argv: list[str] | None = None) -> None:
     if not argv or argv[0] not in COMMANDS:
         sys.exit(f"usage: python -m sb3_tennis.zoo {{{','.join(COMMANDS)}}} [rl_zoo3 arguments]\n\n{__doc__}")
     command, args = argv[0], argv[1:]
-    opts, _ = _peek(args)
+    try:
+        opts, _ = _peek(args)
+    except ValueError as e:
+        sys.exit(f"error: {e}")
     if opts.env in NOT_GYM and opts.env not in ONE_MODEL:
         sys.exit(f"error: {independent_message(opts.algo)}")
     if command == "train":

@@ -16,12 +16,30 @@ def runs(name, steps, unsolved=0, played=None):
     return rows
 
 
-def test_unsolved_runs_count_as_the_most_court_steps_any_run_played():
+def test_unsolved_runs_count_as_one_more_than_the_most_court_steps_any_run_played():
     rows = runs("a", [10_000, 20_000]) + runs("b", [], unsolved=2, played=15_000)
     scores = stats.steps_to_solve(rows, ["b", "a", "c"])
     assert list(scores) == ["b", "a"]  # in the given order, setups without runs left out
     assert scores["a"].shape == (2, 1) and scores["a"].ravel().tolist() == [10_000, 20_000]
-    assert scores["b"].ravel().tolist() == [20_500, 20_500]  # behind every solved run, not at its own 15k
+    assert scores["b"].ravel().tolist() == [20_501, 20_501]  # behind every solved run, not at its own 15k
+
+
+def test_an_unsolved_run_ranks_behind_the_slowest_solve_and_the_median_is_the_runs_median():
+    stopped = [10_000.0, 20_000.0, 30_000.0, 50_000.0]  # runs that stop at their solve: the last played most
+    rows = [dict(setup="a", solved=True, env_steps_to_solve=s, env_steps=s) for s in stopped]
+    rows += [dict(setup="b", solved=True, env_steps_to_solve=s, env_steps=s) for s in stopped[:3]]
+    rows += runs("b", [], unsolved=1, played=15_000)
+    result = stats.ranking(rows, ["a", "b"], reps=100)
+    assert result["censor"] == 50_001
+    assert result["improvement"]["a", "b"]["p"] == pytest.approx(8.5 / 16)  # 50k beats the unsolved run
+    assert result["aggregates"]["a"]["median"] == 25_000  # not the mean, 27,500
+    scores = stats.steps_to_solve(rows, ["a", "b"])
+    profile, _ = stats.profiles(scores, np.array([30_000.0, 50_000.0]), reps=50)
+    assert profile["a"].tolist() == [0.75, 1.0] and profile["b"].tolist() == [0.75, 0.75]  # solved at tau: in
+    rows += [dict(setup="c", solved=False, env_steps_to_solve=None, env_steps=9.0)] * 2
+    rows += [dict(setup="d", solved=False, env_steps_to_solve=None, env_steps=9.0)] * 2
+    text = stats.markdown(stats.ranking(rows, ["a", "b", "c", "d"], reps=50))
+    assert "| 3 | c |" in text and "| 3 | d |" in text  # one IQM, one rank
 
 
 def test_the_iqm_is_the_interquartile_mean_and_its_interval_holds_it():
@@ -35,7 +53,8 @@ def test_the_iqm_is_the_interquartile_mean_and_its_interval_holds_it():
 def test_a_clear_difference_is_significant_and_two_draws_of_one_setup_are_not():
     rng = np.random.default_rng(0)
     fast, slow = rng.normal(25_000, 2_000, 10), rng.normal(45_000, 2_000, 10)
-    same_a, same_b = rng.normal(30_000, 5_000, 5), rng.normal(30_000, 5_000, 5)
+    same_a = rng.normal(30_000, 5_000, 5)
+    same_b = same_a[::-1] + rng.normal(0, 2_000, 5)  # one setup again: its runs, jittered
     rows = runs("fast", fast) + runs("slow", slow) + runs("same-a", same_a) + runs("same-b", same_b)
     result = stats.ranking(rows, ["slow", "same-a", "same-b", "fast"], reps=300)
     assert result["ranked"][0] == "fast" and result["ranked"][-1] == "slow"

@@ -355,6 +355,10 @@ def test_an_entry_study_starts_with_the_entry_as_it_is_once(tmp_path, monkeypatc
         (["--seed", "-1"], "seed -1: expected an integer >= 0"),
         (["--storage", "foo://host/db"], "storage URL 'foo://host/db': unsupported scheme 'foo'"),
         (["--storage", "postgresql://u@host:port/db"], "malformed storage URL 'postgresql://u@host:port/db'"),
+        (
+            ["--storage", "postgresql://u:secret@host:5x/db"],  # the password hidden, in a bad URL too
+            "malformed storage URL 'postgresql://u:***@host:5x/db'",
+        ),
         (["--storage", "sqlite:///no/such/folder/x.db"], "folder 'no/such/folder' does not exist"),
         (
             ["--storage", "postgresql://postgres:secret@127.0.0.1:1/test"],

@@ -282,3 +282,23 @@ def test_an_algorithm_without_a_project_config_needs_one_and_configs_run_no_code
     ):
         zoo.main([*base, "--algo", "td3", "--conf-file", str(pwn)])
     assert not (tmp_path / "pwned").exists() and not list(tmp_path.rglob("*.zip"))
+
+
+@pytest.mark.parametrize(
+    "flag, full", [("--conf", "--conf-file"), ("--n-env", "--n-envs"), ("--al", "--algo")]
+)
+def test_an_abbreviated_option_this_entry_point_reads_is_refused(flag, full):
+    """rl_zoo3 takes abbreviations; an unseen --conf would lose to the default config added after it."""
+    with pytest.raises(SystemExit, match=f"error: {flag}: write {full} in full"):
+        zoo.main(["train", "--env", ENV_IDS["joint"], f"{flag}=zoo_configs/ddpg.yml:seed-report"])
+
+
+def test_a_replay_buffer_class_reaches_rl_zoo3_as_the_class_not_as_code_to_eval(tmp_path):
+    from stable_baselines3.common.buffers import ReplayBuffer
+
+    env_id = ENV_IDS["joint"]
+    conf = tmp_path / "td3.yml"
+    entry = {"n_timesteps": 1000, "replay_buffer_class": "stable_baselines3.common.buffers.ReplayBuffer"}
+    conf.write_text(yaml.safe_dump({env_id: entry}))
+    read = zoo_reading.rl_zoo3_reading("td3", env_id, conf, manager_class=zoo.TennisExperimentManager)
+    assert read["algo_kwargs"]["replay_buffer_class"] is ReplayBuffer  # rl_zoo3 itself would eval the string
