@@ -313,7 +313,7 @@ def rank(rows: list[dict[str, str]], variants: list[str], reps: int | None = Non
     if len(variants) < 2 or missing:
         without = f" ({', '.join(missing)}: no runs in levers.csv)" if missing else ""
         raise ValueError(f"--rank takes two or more variants with runs; got {variants}{without}")
-    same_run = lambda r: (r["variant"], r["seed"], r["solved_at"], r["env_steps"], r["gradient_steps"])  # noqa: E731
+    same_run = lambda r: (r["variant"], r["seed"], r["solved_at"], r["env_steps"], r.get("gradient_steps"))  # noqa: E731
     unique = {same_run(r): r for r in rows if r["variant"] in variants}  # a run reproduced elsewhere: once
     runs = [
         {

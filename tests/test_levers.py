@@ -120,6 +120,7 @@ def test_rank_orders_variants_by_court_steps_with_rliables_intervals():
 
     rows = [row("slow", s, 40_000 + 1000 * s) for s in range(4)] + [row("slow", 4, 90_000, solved=False)]
     rows += [row("fast", s, 10_000 + 1000 * s) for s in range(5)] + [row("other", 0, 5)]
+    rows += [{**row("fast", 0, 10_000), "machine": "another CPU"}]  # the same run reproduced: counted once
     text = levers.rank(rows, ["slow", "fast"], reps=200)
     assert "| 1 | fast | 5 |" in text and "| 2 | slow | 5 |" in text  # "other" is not asked for
     assert "unsolved runs count as 90.0k" in text
