@@ -236,7 +236,7 @@ def work(
     with stop_signals() as stop:  # a signal outside training too (loading, waiting) stops the worker
         while stop.signum is None:
             if max_runs is not None and ran >= max_runs:
-                log(f"matrix {study.study_name!r}: this worker ran {ran} runs, its --max-runs")
+                log(f"matrix {study.study_name!r}: --max-runs {max_runs} reached: this worker stops")
                 return ran
             if heartbeat:
                 optuna.storages.fail_stale_trials(study)

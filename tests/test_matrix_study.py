@@ -180,7 +180,7 @@ def test_a_worker_with_max_runs_stops_between_runs_and_the_next_worker_goes_on(t
     monkeypatch.setattr(ms, "read_scores", lambda path, episodes=None: {"score": []})
     logged = []
     assert ms.work(study, storage, tmp_path / "out", Caps(400), 0, True, log=logged.append, max_runs=2) == 2
-    assert launched == ms.points(study)[:2] and "its --max-runs" in logged[-1]
+    assert launched == ms.points(study)[:2] and "--max-runs 2 reached" in logged[-1]
     state = ms.progress(study)
     assert state["done"] == set(ms.points(study)[:2]) and not state["running"] and not state["waiting"]
     assert ms.work(study, storage, tmp_path / "out", Caps(400), 0, True, log=logged.append) == 2
