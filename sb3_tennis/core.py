@@ -349,9 +349,8 @@ def clamp_actions(actions: Any) -> np.ndarray:
 
 def check_max_cycles(value: int) -> int:
     """``max_cycles`` as an int, refused unless it is a positive integer."""
-    if not isinstance(value, (int, float, np.integer, np.floating)) or isinstance(value, bool):
-        raise ValueError(f"max_cycles must be a positive integer, got {value!r}")
-    if not np.isfinite(value) or int(value) != value or value < 1:
+    number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if not number or not np.isfinite(value) or int(value) != value or value < 1:
         raise ValueError(f"max_cycles must be a positive integer, got {value!r}")
     return int(value)
 

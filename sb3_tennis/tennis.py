@@ -12,14 +12,7 @@ from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-from sb3_tennis.core import (
-    MAX_CYCLES,
-    OBS_SIZE,
-    OBSERVE_BALL_VELOCITY,
-    TennisCourts,
-    check_max_cycles,
-    clamp_actions,
-)
+from sb3_tennis.core import MAX_CYCLES, OBS_SIZE, OBSERVE_BALL_VELOCITY, TennisCourts, check_max_cycles
 
 AGENTS = ("player_0", "player_1")
 
@@ -144,7 +137,7 @@ class TennisParallelEnv(ParallelEnv):
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
         self.core = TennisCourts(1, max_cycles, observe_ball_velocity)
-        self._actions = np.zeros((1, 2, 2), np.float32)
+        self._actions = np.zeros((1, 2, 2), np.float64)  # the core clamps them
         self._renderer = None
 
     @property
@@ -193,7 +186,7 @@ class TennisParallelEnv(ParallelEnv):
                 f"actions must hold one action per agent {list(AGENTS)}; missing {missing}, unknown {unknown}"
             )
         for i, agent in enumerate(AGENTS):
-            a = clamp_actions(actions[agent])
+            a = np.asarray(actions[agent], dtype=np.float64)
             if a.shape != (2,):
                 raise ValueError(
                     f"action for agent {agent!r} has shape {a.shape}, expected (2,): {actions[agent]!r}"

@@ -7,7 +7,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from sb3_tennis.core import DONE, MAX_CYCLES, OBSERVE_BALL_VELOCITY, TennisCourts, clamp_actions
+from sb3_tennis.core import DONE, MAX_CYCLES, OBSERVE_BALL_VELOCITY, TennisCourts
 from sb3_tennis.wrappers.common import check_obs_mode, episode_info
 
 
@@ -31,7 +31,7 @@ class CourtEnv(gym.Env):
         self.obs_mode = check_obs_mode(obs)
         self.render_mode = render_mode
         self.courts = TennisCourts(1, max_cycles, observe_ball_velocity)
-        self._actions = np.zeros((1, 2, 2), np.float32)
+        self._actions = np.zeros((1, 2, 2), np.float64)  # the core clamps them
         self._renderer = None
 
     def _serve(self, seed: int | None) -> np.ndarray:
@@ -46,7 +46,6 @@ class CourtEnv(gym.Env):
         """Step with ``(2, 2)`` actions; returns per-agent (obs, rewards, terminated, truncated, info)."""
         if self.courts.flags[0, DONE]:
             raise ValueError("step() called before reset() or after the episode ended: call reset() first")
-        actions = clamp_actions(actions)
         if not np.isfinite(actions).all():
             raise ValueError(f"actions must be finite, got {actions.tolist()}")
         self._actions[0] = actions

@@ -16,6 +16,8 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_tennis.callbacks import COUNT, check_arguments
+
 
 class FrozenPolicy:
     """A frozen copy of an SB3 policy, acting deterministically: its parameters never change,
@@ -67,9 +69,7 @@ class SelfPlayCallback(BaseCallback):
 
     def __init__(self, every: int = 10_000, verbose: int = 0) -> None:
         super().__init__(verbose)
-        number = isinstance(every, (int, float, np.number)) and not isinstance(every, bool)
-        if not (number and float(every).is_integer() and every >= 1):
-            raise ValueError(f"SelfPlayCallback: every must be a positive integer, got {every!r}")
+        check_arguments(type(self).__name__, every=(every, COUNT))
         self.every = int(every)
         self.snapshots = 0
         self._next = self.every
