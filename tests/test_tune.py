@@ -662,11 +662,17 @@ def test_a_killed_workers_trial_fails_and_is_retried_by_the_survivor(pg_study, t
         if running and done_before and of(survivor, trials, TrialState.RUNNING):
             if len(survivor_done) > n_survivor - 2:
                 pytest.fail("the survivor got too far ahead to test a retry")
-            break
+            # Freeze both, then make sure the victim's trial did not finish since the poll.
+            survivor.send_signal(signal.SIGSTOP)
+            victim.send_signal(signal.SIGSTOP)
+            now = {t.number: t.state for t in pg_trials(pg_study, storage)}
+            if all(now[t.number] == TrialState.RUNNING for t in running):
+                break
+            victim.send_signal(signal.SIGCONT)
+            survivor.send_signal(signal.SIGCONT)
         time.sleep(0.2)
-    # Kill the victim mid-trial. The survivor pauses past the grace period (a slow trial, as it
-    # were), so that the victim's heartbeat is stale when the survivor asks for its next trial.
-    survivor.send_signal(signal.SIGSTOP)
+    # Kill the victim mid-trial. The survivor stays paused past the grace period (a slow trial, as
+    # it were), so that the victim's heartbeat is stale when the survivor asks for its next trial.
     victim.send_signal(signal.SIGKILL)
     victim.wait()
     time.sleep(3.5)
