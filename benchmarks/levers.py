@@ -126,6 +126,15 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # a lever of the default (course-episode200-tau005) for wall-clock: half the gradient steps an
     # episode, the targets moving as far per episode (tau 0.01)
     "course-episode100-tau01": course(callback=[*noise(**COURSE_NOISE), per_episode(100)], tau=0.01),
+    # study shared-ddpg-entry's trial 8 (docs/tuning.md), on seeds the study never saw
+    "study-trial8": course(
+        learning_rate=9.196549768176405e-05,
+        tau=0.010358079977006635,
+        callback=[
+            *noise(noise_type="course-ou", sigma=0.060318681409517266, theta=0.15),
+            per_episode(400),
+        ],
+    ),
     "maddpg-course": {"view": "joint", "algo": "maddpg", "entry": "maddpg:course"},
     # the seed report's configuration (independent DDPG, its hyperparameters, the course's noise)
     "seed-report": {"view": "independent", "entry": "ddpg:seed-report"},
