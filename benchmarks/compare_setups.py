@@ -82,10 +82,11 @@ seeds of the trailing 100-episode mean against episodes, a run that stopped held
 not solved within its cap is drawn, marked x, on a "not solved" line above all the others) and
 ``summary.md`` (the Markdown table, also printed); ``--report`` and ``--publish`` add rliable's
 ranking (``benchmarks/stats.py``: ``ranking.md``, ``iqm.png``, ``performance_profile.png``,
-``improvement.png``). ``--publish`` also puts them where the docs show them, since the run folders
-stay on the machine that trained them (gitignored): the table, after a line of totals, and the
-ranking between docs/benchmark.md's ``PUBLISH_BEGIN`` and ``PUBLISH_END`` lines, the plots, runs.csv,
-summary.md and ranking.md in ``docs/benchmark/``. Medians in the table count an unsolved seed as
+``improvement.png``; an unfinished run is left out of it, and named). ``--publish`` also puts them
+where the docs show them, since the run folders stay on the machine that trained them
+(gitignored): the table, after a line of totals, and the ranking between docs/benchmark.md's
+``PUBLISH_BEGIN`` and ``PUBLISH_END`` lines, the plots, runs.csv, summary.md and ranking.md in
+``docs/benchmark/``. Medians in the table count an unsolved seed as
 never solving: a setup that solved on fewer than half its seeds has no median ("unsolved").
 
 With ``--storage`` (a journal file or a database URL, as tune.py takes), the command is a worker of

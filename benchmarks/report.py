@@ -268,12 +268,18 @@ def report(out: Path, log=print, ranking: bool = False) -> list[dict[str, Any]]:
 
 def rank(rows: list[dict[str, Any]], folder: Path) -> str:
     """rliable's ranking of ``rows`` (``benchmarks.stats``): ranking.md and its plots in ``folder``;
-    returns the Markdown."""
+    returns the Markdown. Unfinished runs are left out (their court steps to solve are not known
+    yet, unsolved so far is not unsolved), and named."""
     from benchmarks import stats
 
     order = [s.name for s in SETUPS]
+    unfinished = [r for r in rows if r.get("status") == "unfinished"]
+    rows = [r for r in rows if r.get("status") != "unfinished"]
     result = stats.ranking(rows, order)
     text = stats.markdown(result)
+    if unfinished:
+        names = ", ".join(f"{r['setup']} seed {r['seed']}" for r in unfinished)
+        text = f"Left out of the ranking, unfinished: {names}.\n\n{text}"
     _write(Path(folder) / "ranking.md", text)
     stats.plot(rows, order, result, Path(folder))
     return text

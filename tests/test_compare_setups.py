@@ -408,3 +408,18 @@ def test_command_line_refuses_bad_selections(tmp_path, capsys, smoke):
     assert (
         "--view shared --algo td3 --obs full" in listed and listed.count("python -m sb3_tennis.train") == 13
     )
+
+
+def test_the_ranking_leaves_out_unfinished_runs_and_names_them(tmp_path, monkeypatch):
+    from benchmarks import report
+
+    monkeypatch.setattr(stats, "REPS", 50)
+    monkeypatch.setattr(stats, "POI_REPS", 50)
+    rows = [{**dict.fromkeys(cs.CSV_COLUMNS), **r} for r in synthetic_rows(tmp_path)]
+    text = report.rank(rows, tmp_path)
+    assert "| joint-td3 | 5 |" in text and "Left out" not in text
+    rows[7]["status"] = "unfinished"  # joint-td3 seed 2: unsolved so far, its caps not reached yet
+    text = report.rank(rows, tmp_path)
+    assert text.startswith("Left out of the ranking, unfinished: joint-td3 seed 2.\n\n")
+    assert "| joint-td3 | 4 |" in text and "| shared-ddpg | 5 |" in text  # 4 runs ranked, not 5
+    assert (tmp_path / "ranking.md").read_text() == text
