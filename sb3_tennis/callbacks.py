@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise, VectorizedActionNoise
+from stable_baselines3.common.type_aliases import TrainFrequencyUnit
 
 from sb3_tennis.config import is_int, is_number
 from sb3_tennis.score import SOLVED_MEAN, SOLVED_WINDOW, ScoreTracker
@@ -45,6 +46,11 @@ def check_arguments(owner: str, **args: tuple[Any, tuple[str, Any]]) -> None:
     for name, (value, (expected, ok)) in args.items():
         if not ok(value):
             raise ValueError(f"{owner}: {name}={value!r}; expected {expected}")
+
+
+def courts_of(env: Any) -> int:
+    """Courts a VecEnv steps at once: the shared view's ``n_courts`` (two rows each), else one per env."""
+    return int(getattr(env, "n_courts", env.num_envs))
 
 
 class TennisScoreCallback(BaseCallback):
@@ -106,7 +112,7 @@ class TennisScoreCallback(BaseCallback):
                 self._writer.writerow(CSV_FIELDS)
 
     def _on_step(self) -> bool:
-        self.env_steps += getattr(self.training_env, "n_courts", self.training_env.num_envs)
+        self.env_steps += courts_of(self.training_env)
         for info in self.locals.get("infos", ()):
             if "episode_score" in info:
                 self.add_episode(info["episode_score"])
@@ -253,10 +259,11 @@ class ActionNoiseCallback(BaseCallback):
 
 
 class GradientStepsCallback(BaseCallback):
-    """A schedule for the model's ``gradient_steps`` (updates per env step): many updates while
-    episodes are short and data scarce, fewer once the rackets rally. Put it in a zoo config's
-    ``callback:`` list, e.g. ``{schedule: {0: 16, 20000: 2}}``: 16 gradient steps per env step
-    from the start, 2 from the model's 20,000th timestep on.
+    """A schedule for the model's ``gradient_steps`` (SB3's: the updates after each rollout of
+    ``train_freq`` env steps, so per env step at ``train_freq: 1``): many updates while episodes
+    are short and data scarce, fewer once the rackets rally. Put it in a zoo config's ``callback:``
+    list, e.g. ``{schedule: {0: 16, 20000: 2}}``: 16 gradient steps per env step from the start, 2
+    from the model's 20,000th timestep on.
 
     :param schedule: model timestep -> ``gradient_steps`` from that timestep on; needs 0.
     """
@@ -285,10 +292,13 @@ class GradientStepsCallback(BaseCallback):
 
 
 class UpdatesPerEpisodeCallback(BaseCallback):
-    """A budget of gradient steps per episode rather than per env step: ``gradient_steps`` follows
-    ``updates / L``, ``L`` the mean length (env steps) of the last ``window`` episodes, between 1
-    and ``max_per_step``. Short early episodes get many updates per step, long rallies few, which
-    SB3's own ``train_freq: [1, episode]`` cannot do on a VecEnv of several rows.
+    """A budget of gradient steps per episode rather than per env step. Over the last ``window``
+    episodes of mean length ``L`` (court steps), a VecEnv of ``C`` courts ends ``C / L`` episodes
+    an env step, so the model's ``gradient_steps`` (after each rollout of ``train_freq`` env steps)
+    follows ``updates * C * train_freq / L``, between 1 and ``max_per_step * train_freq``. Short
+    early episodes get many updates per step, long rallies few, which SB3's own ``train_freq: [1,
+    episode]`` cannot do on a VecEnv of several rows. The lengths are kept with the model
+    (``model.episode_lengths``, saved by ``save``), so a resumed run goes on with its budget.
 
     :param updates: gradient steps per episode.
     :param max_per_step: the most gradient steps per env step (also used before any episode ends).
@@ -305,15 +315,26 @@ class UpdatesPerEpisodeCallback(BaseCallback):
         )
         self.updates, self.max_per_step = int(updates), int(max_per_step)
         self.lengths: deque[int] = deque(maxlen=int(window))
+        self.courts, self.train_freq = 1, 1  # the model's, from the training start on
 
     def gradient_steps(self) -> int:
+        most = self.max_per_step * self.train_freq
         if not self.lengths:
-            return self.max_per_step
-        return int(
-            min(self.max_per_step, max(1, round(self.updates * len(self.lengths) / sum(self.lengths))))
-        )
+            return most
+        per_rollout = self.updates * self.courts * self.train_freq * len(self.lengths) / sum(self.lengths)
+        return int(min(most, max(1, round(per_rollout))))
 
     def _on_training_start(self) -> None:
+        freq = self.model.train_freq
+        if freq.unit != TrainFrequencyUnit.STEP:
+            raise ValueError(
+                f"{type(self).__name__} needs train_freq in steps; "
+                f"the model has {freq.frequency} {freq.unit.value}"
+            )
+        self.courts, self.train_freq = courts_of(self.training_env), freq.frequency
+        if not self.lengths:  # those of a resumed model (or of an earlier learn)
+            self.lengths.extend(getattr(self.model, "episode_lengths", ()))
+        self.model.episode_lengths = self.lengths
         self.model.gradient_steps = self.gradient_steps()
 
     def _on_step(self) -> bool:

@@ -13,7 +13,8 @@ published Tennis solutions start from, differ from SB3's ``MlpPolicy`` in three 
 acts on the running statistics (SB3's ``predict`` puts the policy in eval mode, as the course code
 puts its actor in eval mode to act); gradient steps use the batch's statistics (SB3's ``train``
 puts the policy in training mode), and the target networks, always in eval mode, use running
-statistics copied from the online networks after every update.
+statistics copied from the online networks at each soft update of the targets (every
+``policy_delay`` gradient steps, as in SB3: every step for DDPG).
 
 Importing this module registers ``CoursePolicy`` in ``DDPG.policy_aliases`` and
 ``TD3.policy_aliases``, so a zoo entry can name it as ``policy: CoursePolicy``.

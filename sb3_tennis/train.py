@@ -42,6 +42,7 @@ OBS = views.OBS
 ENV_IDS = {name: view.env_id for name, view in views.REGISTRY.items()}
 DEFAULT_VIEW, DEFAULT_ALGO = views.DEFAULT, "ddpg"  # make train: the measured best (docs/benchmark.md)
 CHECKPOINT_EVERY = 20_000  # model timesteps between checkpoints
+MAX_SEED = 2**31 - 1  # a run's seeds go up to seed + 1001 (its learners, its courts), under SB3's 2**32
 RESUME_FIELDS = ("total_timesteps", "stop_on_solved", "max_episodes", "max_seconds")  # a resume takes these
 
 
@@ -82,12 +83,14 @@ class Setup:
         for name, (value, accepted) in choices.items():
             if value not in accepted:
                 raise ValueError(f"unknown {name} {value!r}; expected one of {list(accepted)}")
-        numbers = {"seed": (self.seed, 0), "total_timesteps": (self.total_timesteps, 1)}
-        numbers["phase_steps"] = (self.phase_steps, 1)
-        numbers["max_episodes"] = (self.max_episodes, 1)
-        for name, (value, low) in numbers.items():
-            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < low):
-                raise ValueError(f"{name} {value!r}: expected an integer >= {low}")
+        numbers = {"seed": (self.seed, 0, MAX_SEED), "total_timesteps": (self.total_timesteps, 1, None)}
+        numbers["phase_steps"] = (self.phase_steps, 1, None)
+        numbers["max_episodes"] = (self.max_episodes, 1, None)
+        for name, (value, low, high) in numbers.items():
+            whole = not isinstance(value, bool) and isinstance(value, int)
+            if value is not None and not (whole and low <= value and (high is None or value <= high)):
+                expected = f">= {low}" if high is None else f"from {low} to {high}"
+                raise ValueError(f"{name} {value!r}: expected an integer {expected}")
         seconds = self.max_seconds
         number = isinstance(seconds, (int, float)) and not isinstance(seconds, bool)
         if seconds is not None and not (number and seconds >= 0):
@@ -301,7 +304,12 @@ def train(
     model_callbacks = []  # per model: the entry's callbacks (they act on their model)
     for _ in range(view.models):
         own = build_callbacks(hp)
-        if setup.view == "selfplay" and not any(isinstance(c, SelfPlayCallback) for c in own):
+        selfplay = any(isinstance(c, SelfPlayCallback) for c in own)
+        if selfplay and setup.view != "selfplay":
+            raise ValueError(
+                f"SelfPlayCallback plays the self-play view's opponents; the {setup.view} view has none"
+            )
+        if setup.view == "selfplay" and not selfplay:
             own.append(SelfPlayCallback(every=10_000))
         model_callbacks.append(own)
     envs = [

@@ -78,6 +78,7 @@ from sb3_tennis.storages import (
 )
 from sb3_tennis.train import (
     ENV_IDS,
+    MAX_SEED,
     OBS,
     VIEWS,
     Interrupted,
@@ -975,6 +976,11 @@ def check_args(args: argparse.Namespace) -> StudySetup:
     for flag in ("grace_period", "max_minutes", "reports_per_seed"):
         if getattr(args, flag) is not None and getattr(args, flag) <= 0:
             raise TuneError(f"--{flag.replace('_', '-')} {getattr(args, flag)}: must be > 0")
+    if args.seed + args.seeds_per_trial - 1 > MAX_SEED:
+        raise TuneError(
+            f"--seed {args.seed} with --seeds-per-trial {args.seeds_per_trial}: a trial's last seed "
+            f"must be <= {MAX_SEED}"
+        )
     name = args.study_name
     if name is not None and (not name or Path(name).name != name or name in (".", "..") or "\\" in name):
         raise TuneError(

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import torch as th
 from stable_baselines3 import DDPG, TD3
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import VectorizedActionNoise
 from torch import nn
 
@@ -200,3 +201,44 @@ def test_updates_per_episode_follow_the_mean_episode_length():
     assert len(cb.lengths) == 3 and model.gradient_steps == min(8, max(1, round(60 * 3 / sum(cb.lengths))))
     with pytest.raises(ValueError, match="updates=0"):
         UpdatesPerEpisodeCallback(0)
+
+
+class EpisodeCount(BaseCallback):
+    def _on_step(self) -> bool:
+        self.n = getattr(self, "n", 0) + sum("episode_length" in info for info in self.locals["infos"])
+        return True
+
+
+@pytest.mark.parametrize("n_courts, train_freq", [(4, 1), (2, 3)])
+def test_the_budget_per_episode_holds_for_several_courts_and_train_freq(n_courts, train_freq):
+    model = DDPG(
+        "MlpPolicy", shared_env(n_courts), policy_kwargs=dict(net_arch=[8]), train_freq=train_freq,
+        **{**TINY, "learning_starts": 0},
+    )  # fmt: skip
+    budget, count = UpdatesPerEpisodeCallback(30, max_per_step=8, window=20), EpisodeCount()
+    model.learn(
+        1600, callback=[budget, count]
+    )  # episodes of 15 steps (the serve dropped): 2 updates a court step
+    assert budget.courts == n_courts and budget.train_freq == train_freq
+    assert count.n >= 45 and 28 < model._n_updates / count.n < 34  # 30 a court episode, the first ones at 8
+
+
+def test_the_budget_per_episode_goes_on_after_save_and_load(tmp_path):
+    model = DDPG("MlpPolicy", shared_env(1), policy_kwargs=dict(net_arch=[8]), **TINY)
+    model.learn(600, callback=UpdatesPerEpisodeCallback(200, max_per_step=32, window=3))
+    lengths = list(model.episode_lengths)
+    assert len(lengths) == 3
+    model.save(tmp_path / "m.zip")
+    loaded = DDPG.load(tmp_path / "m.zip", env=shared_env(1), device="cpu")
+    cb = UpdatesPerEpisodeCallback(200, max_per_step=32, window=3)
+    loaded.learn(2, callback=cb, reset_num_timesteps=False)  # a resumed run: not at the most per step
+    assert list(cb.lengths) == lengths and loaded.episode_lengths is cb.lengths
+    assert loaded.gradient_steps == round(200 * 3 / sum(lengths)) < 32
+
+
+def test_the_budget_per_episode_needs_train_freq_in_steps():
+    model = DDPG(
+        "MlpPolicy", shared_env(1), policy_kwargs=dict(net_arch=[8]), train_freq=(1, "episode"), **TINY
+    )
+    with pytest.raises(ValueError, match="needs train_freq in steps; the model has 1 episode"):
+        model.learn(10, callback=UpdatesPerEpisodeCallback(200))

@@ -238,3 +238,38 @@ def test_every_constructor_argument_is_documented_as_sb3_does():
     assert [name for name in arguments if f":param {name}:" not in MADDPG.__doc__] == []
     assert "ClassVar" in MADDPG.__annotations__["policy_aliases"]
     assert MADDPG.policy_aliases == {"MlpPolicy": MADDPGPolicy}
+
+
+def test_policy_kwargs_that_contradict_maddpgs_own_settings_are_refused(joint):
+    with pytest.raises(ValueError, match=r"policy_kwargs \{'share_actor': True, 'n_critics': 2\} contradict"):
+        MADDPG(
+            "MlpPolicy",
+            joint,
+            **{**TINY, "policy_kwargs": dict(net_arch=[16], share_actor=True, n_critics=2)},
+        )
+    model = MADDPG("MlpPolicy", joint, share_actor=True, **{**TINY, "policy_kwargs": dict(share_actor=True)})
+    assert model.policy.share_actor is True  # agreeing with MADDPG's own: accepted
+
+
+def test_the_critics_target_takes_a_buffers_n_step_discounts():
+    """A buffer that gives discounts (SB3's n-step buffer does) sets the bootstrap's discount, as
+    in SB3's TD3: discounts of 0 train as gamma 0 does."""
+    models = [
+        MADDPG(
+            "MlpPolicy",
+            make_vec_env(TennisJointEnv, n_envs=2, seed=0),
+            **{**TINY, "learning_starts": 10**4, "gamma": g},
+        )
+        for g in (0.0, 0.99)
+    ]
+    for m in models:
+        m.learn(60)  # the same rollouts (the same seed, no training): the same buffers
+    sample = models[1].replay_buffer.sample
+    models[1].replay_buffer.sample = lambda *a, **k: sample(*a, **k)._replace(
+        discounts=th.zeros(TINY["batch_size"], 1)
+    )
+    for m in models:
+        np.random.seed(0), th.manual_seed(0)  # noqa: NPY002 (SB3 samples batches with np.random)
+        m.train(gradient_steps=1, batch_size=TINY["batch_size"])
+    a, b = (m.critic.state_dict() for m in models)
+    assert all(th.equal(a[k], b[k]) for k in a)

@@ -134,6 +134,10 @@ def test_first_q_per_head_matches_the_first_twin(joint, train_mode):
     assert th.allclose(q_heads, q_all, atol=1e-6)
     if train_mode:  # the actor update evaluates the first twins alone: only their statistics move
         assert th.equal(running[2:], after_all[2:]) and not th.equal(running[:2], after_all[:2])
+    q1 = model.critic.q1_forward(obs, actions)  # stock TD3's actor loss: the first twin alone too
+    assert th.allclose(q1, q_all, atol=1e-6)
+    if train_mode:
+        assert th.equal(running[2:], after_all[2:])
 
 
 @pytest.mark.parametrize("algo", [MADDPG, TD3])

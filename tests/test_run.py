@@ -134,7 +134,8 @@ def test_a_folder_another_process_trains_is_refused_to_a_new_run_and_to_a_resume
     [
         (["--total-timesteps", "0"], "total_timesteps 0: expected an integer >= 1"),
         (["--total-timesteps", "-5"], "total_timesteps -5: expected an integer >= 1"),
-        (["--seed", "-1"], "seed -1: expected an integer >= 0"),
+        (["--seed", "-1"], "seed -1: expected an integer from 0 to 2147483647"),
+        (["--seed", str(2**32)], "seed 4294967296: expected an integer from 0 to 2147483647"),
         (["--view", "independent", "--phase-steps", "0"], "phase_steps 0: expected an integer >= 1"),
     ],
 )

@@ -522,3 +522,18 @@ def test_crossplay_refuses_runs_of_different_courts():
         crossplay({"a": player(CourtSettings()), "b": player(CourtSettings(max_cycles=300))}, episodes=1)
     result = crossplay({"a": player(CourtSettings(max_cycles=5)), "b": player(None)}, episodes=1)
     assert result.scores.shape[:2] == (2, 2)
+
+
+def test_a_selfplay_callback_off_the_selfplay_view_is_refused(tmp_path):
+    config = tiny_config(
+        tmp_path, callback=[{"sb3_tennis.wrappers.selfplay.SelfPlayCallback": {"every": 300}}]
+    )
+    with pytest.raises(
+        SystemExit, match="SelfPlayCallback plays the self-play view's opponents; the shared view"
+    ):
+        train_main(["--view", "shared", "--config", config, "--out", str(tmp_path / "run")])
+    assert not (tmp_path / "run").exists()  # refused before the run folder
+    model = TD3("MlpPolicy", make_view("joint", "local"), seed=0, **TINY)  # in Python: at learn's start
+    with pytest.raises(ValueError, match="SelfPlayCallback needs the self-play view"):
+        model.learn(10, callback=SelfPlayCallback(every=5))
+    assert model.num_timesteps == 0

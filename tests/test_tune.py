@@ -352,7 +352,9 @@ def test_an_entry_study_starts_with_the_entry_as_it_is_once(tmp_path, monkeypatc
         ),
         (["--n-timesteps", "0"], "--n-timesteps 0: must be > 0"),
         (["--reports-per-seed", "0"], "--reports-per-seed 0: must be > 0"),
-        (["--seed", "-1"], "seed -1: expected an integer >= 0"),
+        (["--seed", "-1"], "seed -1: expected an integer from 0 to 2147483647"),
+        (["--seed", str(2**32)], "seed 4294967296: expected an integer from 0 to 2147483647"),
+        (["--seed", str(2**31 - 1), "--seeds-per-trial", "2"], "a trial's last seed must be <= 2147483647"),
         (["--storage", "foo://host/db"], "storage URL 'foo://host/db': unsupported scheme 'foo'"),
         (["--storage", "postgresql://u@host:port/db"], "malformed storage URL 'postgresql://u@host:port/db'"),
         (

@@ -77,6 +77,11 @@ class SelfPlayCallback(BaseCallback):
     def _on_training_start(self) -> None:
         """A model trained before (a resumed run: its pool of opponents was not saved) gets one
         snapshot of itself at once, and the next at the next multiple of ``every``."""
+        if not self.training_env.has_attr("add_opponent"):
+            raise ValueError(
+                f"SelfPlayCallback needs the self-play view (its envs' add_opponent); "
+                f"{type(self.training_env.unwrapped).__name__} has none"
+            )
         if self.snapshots == 0 and self.num_timesteps >= self.every:
             self._snapshot()
         self._next = max(self._next, (self.num_timesteps // self.every + 1) * self.every)

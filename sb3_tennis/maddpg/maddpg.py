@@ -197,12 +197,16 @@ class MADDPG(TD3):
             split = self.env.get_attr("agent_split")[0]
         split = check_split(split, self.observation_space.shape[0], self.action_space.shape[0])
         self.n_agents = len(split["actions"])
-        self.policy_kwargs.update(
-            agent_split=split,
-            share_actor=self.share_actor,
-            n_heads=self.n_agents,
-            n_critics=2 if self.twin_critics else 1,
+        own = dict(
+            share_actor=self.share_actor, n_heads=self.n_agents, n_critics=2 if self.twin_critics else 1
         )
+        given = {k: self.policy_kwargs[k] for k in own if k in self.policy_kwargs}
+        if any(given[k] != own[k] for k in given):
+            raise ValueError(
+                f"policy_kwargs {given} contradict MADDPG's own settings {own}: give share_actor "
+                "and twin_critics to MADDPG itself (n_heads is the number of agents)"
+            )
+        self.policy_kwargs.update(agent_split=split, **own)
         self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "n_agents": self.n_agents}
         super()._setup_model()
 
@@ -225,7 +229,8 @@ class MADDPG(TD3):
                     .min(dim=0)
                     .values
                 )
-                target_q = data.rewards + (1 - data.dones) * self.gamma * next_q  # (batch, n_agents)
+                discounts = data.discounts if data.discounts is not None else self.gamma  # n-step, as TD3
+                target_q = data.rewards + (1 - data.dones) * discounts * next_q  # (batch, n_agents)
             current_q = self.critic.all_q(data.observations, data.actions)  # (critics, batch, n_agents)
             # Summed over agents and twins: each critic's parameters get their own MSE gradient.
             critic_loss = F.mse_loss(current_q, target_q.expand_as(current_q), reduction="sum") / batch_size

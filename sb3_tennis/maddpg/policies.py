@@ -325,7 +325,9 @@ class CentralizedCritics(BaseModel):
         return tuple(self.all_q(obs, actions))
 
     def q1_forward(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
-        return self.all_q(obs, actions)[0]
+        """``(batch, n_heads)`` from the first twin only (TD3's actor loss), as SB3's touches only
+        its first critic: the other twins' BatchNorm statistics are not updated by the actor loss."""
+        return self.first_q_per_head(obs, actions)
 
 
 class MADDPGPolicy(TD3Policy):
