@@ -202,12 +202,28 @@ def run_benchmark(
 
 
 def _seeds(args: argparse.Namespace) -> list[int]:
-    return args.seeds or ([0] if args.smoke else list(DEFAULT_SEEDS))
+    from sb3_tennis.train import MAX_SEED
+
+    seeds = [args.seed] if args.run else args.seeds or ([0] if args.smoke else list(DEFAULT_SEEDS))
+    for seed in seeds:
+        if not 0 <= seed <= MAX_SEED:
+            raise ValueError(f"seed {seed}: expected an integer from 0 to {MAX_SEED}")
+    return seeds
 
 
 def _caps(args: argparse.Namespace) -> tuple[Caps, int]:
+    """The caps of the flags, checked before anything is written."""
     if args.smoke:
         return Caps(SMOKE_CAP), 0
+    for flag, value, low in (
+        ("--cap-timesteps", args.cap_timesteps, 1),
+        ("--cap-episodes", args.cap_episodes, 0),
+        ("--after-solve", args.after_solve, 0),
+    ):
+        if value < low:
+            raise ValueError(f"{flag} {value:g}: expected a number >= {low}")
+    if args.cap_minutes is not None and not args.cap_minutes > 0:
+        raise ValueError(f"--cap-minutes {args.cap_minutes:g}: expected minutes > 0")
     minutes = args.cap_minutes
     caps = Caps(int(args.cap_timesteps), args.cap_episodes or None, None if minutes is None else 60 * minutes)
     return caps, args.after_solve
@@ -224,11 +240,15 @@ def run_study(args: argparse.Namespace, out: Path) -> None:
     if args.heartbeat_interval < 1 or (args.grace_period is not None and args.grace_period < 1):
         raise ValueError("--heartbeat-interval and --grace-period: expected seconds >= 1")
     name = args.study_name or matrix_study.DEFAULT_STUDY
-    from sb3_tennis.storages import open_storage, shown_storage
+    from sb3_tennis.storages import open_storage, shown_storage, storage_file
 
     if args.report or args.publish:
         import optuna
 
+        if (file := storage_file(args.storage)) is not None and not file.is_file():
+            raise ValueError(
+                f"--report reads an existing matrix study; storage {args.storage!r} does not exist"
+            )
         try:
             study = optuna.load_study(study_name=name, storage=open_storage(args.storage))
         except KeyError:
@@ -321,13 +341,18 @@ def main(argv: list[str] | None = None) -> None:
     )
     args = parser.parse_args(argv)
     try:
-        if args.list:
+        if args.list:  # each row's command with the caps and folder given
+            caps, out = _caps(args)[0], args.out or DEFAULT_OUT.relative_to(ROOT)
             for s in SETUPS:
-                print(f"{s.name:17} {s.what}\n    {s.command()}")
+                print(f"{s.name:17} {s.what}\n    {s.command(caps=caps, out=out)}")
             return
         if (args.run is None) != (args.seed is None):
             raise ValueError("--run NAME and --seed S go together")
         out = args.out or (SMOKE_OUT if args.smoke else DEFAULT_OUT)
+        if not (args.report or args.publish):  # training: its flags checked before anything is written
+            _seeds(args), _caps(args)
+        elif args.storage is None and not Path(out).is_dir():
+            raise ValueError(f"--report reads the run folders under {out}: no such folder")
         if args.storage is not None:
             return run_study(args, out)
         if args.study_name is not None:
@@ -342,7 +367,7 @@ def main(argv: list[str] | None = None) -> None:
                 publish(rows, ROOT / "docs", ROOT / "docs" / "benchmark.md")
             return
         setups = select([args.run] if args.run else args.only)
-        seeds = [args.seed] if args.run else _seeds(args)
+        seeds = _seeds(args)
         caps, after_solve = _caps(args)
         if args.smoke:
             run_benchmark(setups, seeds, out, caps, after_solve, True, verbose=0)

@@ -87,14 +87,23 @@ class BenchSetup:
     def entry(self) -> dict[str, Any]:
         return self.setup(0).entry()[1]
 
-    def command(self, seed: int | str = "S", cap: int = DEFAULT_CAP, out: str = "benchmarks/results") -> str:
-        """The plain training command of this row (what the benchmark runs, less --after-solve)."""
+    def command(
+        self, seed: int | str = "S", caps: Caps | None = None, out: str = "benchmarks/results"
+    ) -> str:
+        """The plain training command of this row: what the benchmark runs with ``caps`` (default:
+        the benchmark's own), less --after-solve."""
+        caps = caps or Caps(DEFAULT_CAP, SEED_REPORT_EPISODES)
         parts = ["python -m sb3_tennis.train", f"--view {self.view}", f"--algo {self.algo}"]
         if self.obs != "local":
             parts.append(f"--obs {self.obs}")
         if self.config:
             parts.append(f"--config {self.config}")
-        parts += [f"--seed {seed}", f"--total-timesteps {cap}", f"--out {out}/{self.name}/seed{seed}"]
+        parts += [f"--seed {seed}", f"--total-timesteps {caps.timesteps}"]
+        if caps.episodes is not None:
+            parts.append(f"--max-episodes {caps.episodes}")
+        if caps.seconds is not None:
+            parts.append(f"--max-seconds {caps.seconds:g}")
+        parts.append(f"--out {out}/{self.name}/seed{seed}")
         return " ".join(parts)
 
 

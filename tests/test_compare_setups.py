@@ -423,3 +423,35 @@ def test_the_ranking_leaves_out_unfinished_runs_and_names_them(tmp_path, monkeyp
     assert text.startswith("Left out of the ranking, unfinished: joint-td3 seed 2.\n\n")
     assert "| joint-td3 | 4 |" in text and "| shared-ddpg | 5 |" in text  # 4 runs ranked, not 5
     assert (tmp_path / "ranking.md").read_text() == text
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--cap-timesteps", "0"], "--cap-timesteps 0: expected a number >= 1"),
+        (["--cap-episodes", "-1"], "--cap-episodes -1: expected a number >= 0"),
+        (["--cap-minutes", "-1"], "--cap-minutes -1: expected minutes > 0"),
+        (["--after-solve", "-3"], "--after-solve -3: expected a number >= 0"),
+        (["--seeds", "0", "-1"], "seed -1: expected an integer from 0 to 2147483647"),
+        (["--run", "shared-ddpg", "--seed", str(2**32)], "seed 4294967296: expected an integer from 0"),
+        (["--report", "--out", "missing"], "--report reads the run folders under missing: no such folder"),
+        (["--report", "--storage", "missing.log"], "storage 'missing.log' does not exist"),
+    ],
+)
+def test_bad_flags_are_refused_before_anything_is_written(argv, message, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    out = [] if "--out" in argv else ["--out", "results"]
+    with pytest.raises(SystemExit, match=message):
+        cs.main([*argv, *out])
+    assert not list(tmp_path.iterdir())
+
+
+def test_the_listed_commands_carry_the_caps_and_folder_given(capsys):
+    cs.main(["--list", "--out", "/tmp/r", "--cap-episodes", "1000", "--cap-minutes", "30"])
+    listed = capsys.readouterr().out
+    line = (
+        "--seed S --total-timesteps 2000000 --max-episodes 1000 --max-seconds 1800 --out /tmp/r/maddpg/seedS"
+    )
+    assert line in listed and listed.count("--max-episodes 1000 --max-seconds 1800") == 13
+    cs.main(["--list"])
+    assert "--max-episodes 2450 --out benchmarks/results/shared-ddpg/seedS" in capsys.readouterr().out
