@@ -23,6 +23,7 @@ import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -117,6 +118,14 @@ class CrossPlay:
         return "\n".join(lines)
 
 
+def player_key(player: Any) -> Any:
+    """What makes two players one: a run folder and its model.zip are one, however spelled."""
+    if callable(player) or str(player).startswith(pretrained.PREFIX):
+        return player if callable(player) else str(player)
+    path = Path(player).resolve()
+    return path / "model.zip" if path.is_dir() else path
+
+
 def crossplay(
     players: Mapping[str, Player] | Sequence[Player],
     episodes: int = EPISODES,
@@ -148,7 +157,8 @@ def crossplay(
             raise ValueError(
                 f"player {p!r} is neither a court policy nor a run, a model .zip or pretrained:NAME"
             )
-    repeated = sorted({n for n in names if names.count(n) > 1})
+    keys = [player_key(p) for p in items]  # one run, however it is spelled
+    repeated = sorted({n for n, k in zip(names, keys) if names.count(n) > 1 or keys.count(k) > 1})
     if repeated:
         raise ValueError(f"players given more than once: {repeated}")
     policies = [p if callable(p) else load_court_policy(p) for p in items]
@@ -158,7 +168,8 @@ def crossplay(
             listed = "; ".join(f"{n}: {c.kwargs()}" for n, c in courts.items())
             raise ValueError(
                 f"the players were trained on different courts ({listed}): cross-play plays every pair "
-                "on one court; compare runs of one court setting, or name the court to play on"
+                "on one court; compare runs of one court setting (in Python, crossplay(..., court=...) "
+                "names the court to play on)"
             )
         court = next(iter(courts.values()), CourtSettings())
     scores = [[evaluate(paired(a, b), int(episodes), seed, court) for b in policies] for a in policies]

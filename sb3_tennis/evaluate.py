@@ -23,7 +23,7 @@ import numpy as np
 from sb3_tennis import pretrained
 from sb3_tennis.core import CourtSettings
 from sb3_tennis.run import Run
-from sb3_tennis.score import episode_score, reaches
+from sb3_tennis.score import SOLVED_WINDOW, episode_score, reaches
 from sb3_tennis.tennis import AGENTS
 from sb3_tennis.video import check_video_path
 from sb3_tennis.wrappers.common import agent_observations
@@ -176,7 +176,7 @@ def main(argv: list[str] | None = None) -> None:
         "mean_score": round(float(np.mean(scores)), 4),
         "min": min(scores),
         "max": max(scores),
-        "solved": reaches(float(np.mean(scores))),
+        "solved": len(scores) >= SOLVED_WINDOW and reaches(float(np.mean(scores))),  # over 100 episodes
         "court": (court_of(policy) or CourtSettings()).kwargs(),
     }
     if args.video:

@@ -390,6 +390,12 @@ def train(
 
         if resume is None:
             checkpoint()
+        elif learner.num_timesteps >= total and verbose:
+            print(
+                f"{run.dir} is at {learner.num_timesteps} timesteps, its budget {total} in all: nothing to "
+                "train (give a larger --total-timesteps to go on)",
+                file=sys.stderr,
+            )
         start = time.perf_counter()
         run_callbacks = [score_cb, StopOnSignal(), caps, CheckpointEvery(checkpoint, CHECKPOINT_EVERY)]
         with stop_signals() as stop:
@@ -493,8 +499,11 @@ def main(argv: list[str] | None = None) -> None:
         )
     else:
         defaults = Setup()
+        view = args.view or defaults.view
+        if args.phase_steps is not None and view != "independent":
+            sys.exit(f"error: --phase-steps times the independent view's phases; the {view} view has none")
         setup = Setup(
-            args.view or defaults.view,
+            view,
             args.algo or defaults.algo,
             args.obs or defaults.obs,
             defaults.seed if args.seed is None else args.seed,

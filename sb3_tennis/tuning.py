@@ -9,7 +9,8 @@
 
 Every trial is a run of the training command (``sb3_tennis.train.train``) on a zoo entry: the
 project's own entry for the view (``zoo_configs/<algo>.yml``) with the sampled hyperparameters
-put in, written to ``<study folder>/trials/<number>.yml`` (its scores to ``<number>.csv``). The
+put in, written to ``<study folder>/trials/<number>.yml`` (its runs' scores to
+``<number>-seed<S>.csv``). The
 trial trains for ``--n-timesteps`` model timesteps (SB3's ``num_timesteps``, as
 ``--total-timesteps`` of the training command; on the independent view, both learners' together,
 so give it a budget well above 2 x its 2,000-step phases), or ``--max-minutes`` of training,

@@ -26,6 +26,8 @@ Policy = Callable[[dict[str, np.ndarray]], dict[str, np.ndarray]]
 
 def random_policy(seed: int | None = None) -> Policy:
     """A policy that moves both rackets uniformly at random in [-1, 1]."""
+    if seed is not None and seed < 0:
+        raise ValueError(f"seed {seed}: expected an integer >= 0")
     rng = np.random.default_rng(seed)
     return lambda obs: {a: rng.uniform(-1, 1, 2).astype(np.float32) for a in obs}
 
@@ -44,7 +46,10 @@ def load_policy(spec: str, seed: int | None = None) -> Policy:
         raise ValueError(
             f"policy {spec!r} is neither 'random', 'pretrained:NAME' nor of the form 'module:callable'"
         )
-    policy = getattr(importlib.import_module(module), attr)
+    try:
+        policy = getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError) as e:
+        raise ValueError(f"policy {spec!r}: {e}") from e
     if not callable(policy):
         raise ValueError(f"policy {spec!r} is not callable")
     return policy
@@ -72,6 +77,14 @@ def record_match(
     score is then that of the part played. Without ``env``, the court is the one the policy was
     trained on (its ``court`` attribute, see :func:`sb3_tennis.evaluate.load_court_policy`)."""
     path = check_video_path(path)
+    for name, value, low in (
+        ("seed", seed, 0),
+        ("episodes", episodes, 1),
+        ("fps", fps, 1),
+        ("max_steps", max_steps, 1),
+    ):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < low):
+            raise ValueError(f"{name} {value!r}: expected an integer >= {low}")
     court = getattr(policy, "court", None) or CourtSettings()
     env = env or TennisParallelEnv(render_mode="rgb_array", **court.kwargs())
     if env.render_mode != "rgb_array":

@@ -104,6 +104,11 @@ def test_bad_input_is_refused_before_any_play(tiny_runs, tmp_path):
     for args, match in [
         ([run, "--episodes", "0"], "episodes must be a positive integer, got 0"),
         ([run, run], r"more than once: \['selfplay'\]"),
+        (
+            [run, f"{run}/model.zip"],
+            r"more than once: \['selfplay', 'selfplay/model.zip'\]",
+        ),  # one run, spelled twice
+        ([run, f"{run}/../selfplay"], r"more than once: "),
         ([run, str(tmp_path / "empty")], "holds no run"),
         ([run, "pretrained:nope"], r"unknown pretrained policy 'nope'; known: \["),
     ]:

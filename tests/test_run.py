@@ -137,6 +137,10 @@ def test_a_folder_another_process_trains_is_refused_to_a_new_run_and_to_a_resume
         (["--seed", "-1"], "seed -1: expected an integer from 0 to 2147483647"),
         (["--seed", str(2**32)], "seed 4294967296: expected an integer from 0 to 2147483647"),
         (["--view", "independent", "--phase-steps", "0"], "phase_steps 0: expected an integer >= 1"),
+        (
+            ["--phase-steps", "500"],
+            "--phase-steps times the independent view's phases; the shared view has none",
+        ),
     ],
 )
 def test_bad_numbers_are_refused_before_training(tmp_path, flags, message):
@@ -184,6 +188,10 @@ def test_resume_takes_a_new_budget_and_no_stop_trains_a_solved_run_on(run_copy, 
     assert out["timesteps"] == BUDGET + 100 and out["episodes"] > 100
     setup = yaml.safe_load((run_copy / "run.yml").read_text())["setup"]
     assert setup["stop_on_solved"] is False and setup["total_timesteps"] == BUDGET + 100
+    main(["--resume", str(run_copy), "--total-timesteps", "50", "--no-progress-bar"])  # below: says so
+    captured = capsys.readouterr()
+    assert f"is at {BUDGET + 100} timesteps, its budget 50 in all: nothing to train" in captured.err
+    assert json.loads(captured.out.splitlines()[-1])["timesteps"] == BUDGET + 100
 
 
 # --- checkpoints: whole, checked, never cutting scores.csv ----------------------------------------

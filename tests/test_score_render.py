@@ -43,6 +43,9 @@ def test_evaluate_calls_a_mean_solved_as_the_tracker_does(monkeypatch, capsys):
     monkeypatch.setattr(evaluate, "evaluate", lambda policy, episodes, seed: scores)
     evaluate.main(["pretrained:shared-ddpg"])
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["solved"] is True
+    scores = [1.0] * 3  # a mean of 1 over 3 episodes: solving is over 100
+    evaluate.main(["pretrained:shared-ddpg", "--episodes", "3"])
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["solved"] is False
 
 
 def test_tracker_needs_a_full_window_and_sums_of_tenths():
@@ -136,3 +139,27 @@ def test_load_policy_rejects_bad_specs():
     assert load_policy("sb3_tennis.video:random_policy") is not None
     with pytest.raises(ValueError, match=r"\.mp4"):
         record_match("out.mp4")
+    for spec, error in (
+        ("nomod:act", "No module named 'nomod'"),
+        ("sb3_tennis:nothere", "no attribute 'nothere'"),
+    ):
+        with pytest.raises(ValueError, match=f"policy '{spec}': .*{error}"):
+            load_policy(spec)
+    with pytest.raises(ValueError, match="seed -4: expected an integer >= 0"):
+        load_policy("random", seed=-4)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"episodes": 0}, "episodes 0: expected an integer >= 1"),
+        ({"fps": 0}, "fps 0: expected an integer >= 1"),
+        ({"max_steps": 0}, "max_steps 0: expected an integer >= 1"),
+        ({"seed": -1}, "seed -1: expected an integer >= 0"),
+    ],
+)
+def test_record_match_refuses_bad_arguments_before_playing(kwargs, message, tmp_path):
+    played = []
+    with pytest.raises(ValueError, match=message):
+        record_match(tmp_path / "m.gif", lambda obs: played.append(obs) or {}, **kwargs)
+    assert not played and not (tmp_path / "m.gif").exists()
