@@ -247,7 +247,8 @@ def run_study(args: argparse.Namespace, out: Path) -> None:
 
         if (file := storage_file(args.storage)) is not None and not file.is_file():
             raise ValueError(
-                f"--report reads an existing matrix study; storage {args.storage!r} does not exist"
+                f"{'--publish' if args.publish else '--report'} reads an existing matrix study; storage "
+                f"{args.storage!r} does not exist"
             )
         try:
             study = optuna.load_study(study_name=name, storage=open_storage(args.storage))
@@ -352,7 +353,8 @@ def main(argv: list[str] | None = None) -> None:
         if not (args.report or args.publish):  # training: its flags checked before anything is written
             _seeds(args), _caps(args)
         elif args.storage is None and not Path(out).is_dir():
-            raise ValueError(f"--report reads the run folders under {out}: no such folder")
+            flag = "--publish" if args.publish else "--report"
+            raise ValueError(f"{flag} reads the run folders under {out}: no such folder")
         if args.storage is not None:
             return run_study(args, out)
         if args.study_name is not None:

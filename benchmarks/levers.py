@@ -336,6 +336,22 @@ def rank(rows: list[dict[str, str]], variants: list[str], reps: int | None = Non
     return stats.markdown(stats.ranking(runs, variants, reps))
 
 
+def check_arguments(args: argparse.Namespace) -> None:
+    """Every variant, seed and cap of a command, checked before any run starts."""
+    from sb3_tennis.train import MAX_SEED
+
+    unknown = [name for name in args.variants if name not in VARIANTS]
+    if unknown:
+        raise ValueError(f"unknown variant(s) {unknown}; --list shows them")
+    for seed in args.seed:
+        if not 0 <= seed <= MAX_SEED:
+            raise ValueError(f"--seed {seed}: expected an integer from 0 to {MAX_SEED}")
+    if args.cap_episodes < 1:
+        raise ValueError(f"--cap-episodes {args.cap_episodes}: expected an integer >= 1")
+    if not args.cap_seconds > 0:
+        raise ValueError(f"--cap-seconds {args.cap_seconds:g}: expected seconds > 0")
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -365,6 +381,7 @@ def main(argv: list[str] | None = None) -> None:
             sys.exit(f"error: {e}")
         return
     try:
+        check_arguments(args)
         done = done_runs(args.out)
         for name in args.variants:
             for seed in args.seed:

@@ -393,7 +393,8 @@ def launch(
                 setup.max_episodes, setup.max_seconds = caps.episodes, caps.seconds
                 if smoke:
                     setup.config = smoke_config(bench_setup, folder)
-                    setup.phase_steps = SMOKE_PHASE_STEPS
+                    if bench_setup.view == "independent":
+                        setup.phase_steps = SMOKE_PHASE_STEPS
                 # without a checkpoint nothing is recorded: a run killed before its first starts again
                 action, kwargs = "started", {"out": folder, "overwrite": not Run(folder).state_json.exists()}
             else:

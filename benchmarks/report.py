@@ -273,15 +273,18 @@ def rank(rows: list[dict[str, Any]], folder: Path) -> str:
     from benchmarks import stats
 
     order = [s.name for s in SETUPS]
+    Path(folder).mkdir(parents=True, exist_ok=True)
     unfinished = [r for r in rows if r.get("status") == "unfinished"]
     rows = [r for r in rows if r.get("status") != "unfinished"]
-    result = stats.ranking(rows, order)
-    text = stats.markdown(result)
-    if unfinished:
-        names = ", ".join(f"{r['setup']} seed {r['seed']}" for r in unfinished)
-        text = f"Left out of the ranking, unfinished: {names}.\n\n{text}"
+    names = ", ".join(f"{r['setup']} seed {r['seed']}" for r in unfinished)
+    text = f"Left out of the ranking, unfinished: {names}.\n" if unfinished else ""
+    if rows:
+        result = stats.ranking(rows, order)
+        text = (text and text + "\n") + stats.markdown(result)
+        stats.plot(rows, order, result, Path(folder))
+    else:
+        text += "No finished run to rank yet.\n"
     _write(Path(folder) / "ranking.md", text)
-    stats.plot(rows, order, result, Path(folder))
     return text
 
 

@@ -36,7 +36,7 @@ NAME_PATTERN = r"[A-Za-z0-9][A-Za-z0-9._-]*"
 # these afresh.
 TRAINING_STATE = (
     "_last_obs", "_last_original_obs", "_last_episode_starts", "ep_info_buffer", "ep_success_buffer",
-    "action_noise", "tensorboard_log",
+    "action_noise", "tensorboard_log", "episode_lengths",
 )  # fmt: skip
 
 

@@ -96,6 +96,11 @@ class Setup:
         if seconds is not None and not (number and seconds >= 0):
             raise ValueError(f"max_seconds {seconds!r}: expected a number >= 0")
         view.check(self.obs)
+        if self.phase_steps != Setup.phase_steps and self.view != "independent":
+            raise ValueError(
+                f"phase_steps {self.phase_steps}: the independent view's phases; "
+                f"the {self.view} view has none"
+            )
         if self.algo == "maddpg" and view.n_actions != 4:
             raise ValueError(f"maddpg trains on the joint view (it needs its agent split), not {self.view!r}")
 
@@ -278,7 +283,7 @@ def train(
     import torch as th
     from stable_baselines3.common.callbacks import CallbackList
 
-    from sb3_tennis.callbacks import TennisScoreCallback
+    from sb3_tennis.callbacks import TennisScoreCallback, UpdatesPerEpisodeCallback
     from sb3_tennis.learners import IndependentLearners
     from sb3_tennis.wrappers import SelfPlayCallback
 
@@ -311,6 +316,10 @@ def train(
             )
         if setup.view == "selfplay" and not selfplay:
             own.append(SelfPlayCallback(every=10_000))
+        freq = hp.algo_kwargs.get("train_freq", 1)
+        if any(isinstance(c, UpdatesPerEpisodeCallback) for c in own) and not isinstance(freq, int):
+            if freq[1] != "step":  # SB3's (n, "episode") form
+                raise ValueError(f"UpdatesPerEpisodeCallback needs train_freq in steps; the entry has {freq}")
         model_callbacks.append(own)
     envs = [
         view.build(setup.obs, hp.env_kwargs, setup.seed + 1000 * i, hp.n_envs, hp.env_wrappers, model=i)
@@ -499,11 +508,8 @@ def main(argv: list[str] | None = None) -> None:
         )
     else:
         defaults = Setup()
-        view = args.view or defaults.view
-        if args.phase_steps is not None and view != "independent":
-            sys.exit(f"error: --phase-steps times the independent view's phases; the {view} view has none")
         setup = Setup(
-            view,
+            args.view or defaults.view,
             args.algo or defaults.algo,
             args.obs or defaults.obs,
             defaults.seed if args.seed is None else args.seed,

@@ -2,12 +2,14 @@ import os
 
 import numpy as np
 import pytest
+import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_tennis import core
 from sb3_tennis.tennis import TennisParallelEnv
 
 A, B = core.AGENT_A, core.AGENT_B
+torch.set_num_threads(1)  # tiny networks: one thread is fastest, as train() sets (two spin on a busy machine)
 
 
 def place(env_or_courts, ball=None, rackets=None, last_hitter=None, court=0):

@@ -423,6 +423,9 @@ def test_the_ranking_leaves_out_unfinished_runs_and_names_them(tmp_path, monkeyp
     assert text.startswith("Left out of the ranking, unfinished: joint-td3 seed 2.\n\n")
     assert "| joint-td3 | 4 |" in text and "| shared-ddpg | 5 |" in text  # 4 runs ranked, not 5
     assert (tmp_path / "ranking.md").read_text() == text
+    for row in rows:
+        row["status"] = "unfinished"
+    assert report.rank(rows, tmp_path / "none").endswith("No finished run to rank yet.\n")
 
 
 @pytest.mark.parametrize(

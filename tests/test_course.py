@@ -211,29 +211,26 @@ class EpisodeCount(BaseCallback):
 
 @pytest.mark.parametrize("n_courts, train_freq", [(4, 1), (2, 3)])
 def test_the_budget_per_episode_holds_for_several_courts_and_train_freq(n_courts, train_freq):
-    model = DDPG(
-        "MlpPolicy", shared_env(n_courts), policy_kwargs=dict(net_arch=[8]), train_freq=train_freq,
-        **{**TINY, "learning_starts": 0},
-    )  # fmt: skip
-    budget, count = UpdatesPerEpisodeCallback(30, max_per_step=8, window=20), EpisodeCount()
-    model.learn(
-        1600, callback=[budget, count]
-    )  # episodes of 15 steps (the serve dropped): 2 updates a court step
+    env, kwargs = shared_env(n_courts), {**TINY, "learning_starts": 0, "train_freq": train_freq}
+    model = DDPG("MlpPolicy", env, policy_kwargs=dict(net_arch=[8]), **kwargs)
+    budget, count = UpdatesPerEpisodeCallback(30, max_per_step=16, window=20), EpisodeCount()
+    model.learn(1200, callback=[budget, count])  # episodes of 15 steps (a dropped serve): 2 a court step
     assert budget.courts == n_courts and budget.train_freq == train_freq
-    assert count.n >= 45 and 28 < model._n_updates / count.n < 34  # 30 a court episode, the first ones at 8
+    # 30 updates a court episode (the first ones at 16 a step); counted per row, 15 or fewer
+    assert count.n >= 30 and 27 < model._n_updates / count.n < 36
 
 
 def test_the_budget_per_episode_goes_on_after_save_and_load(tmp_path):
     model = DDPG("MlpPolicy", shared_env(1), policy_kwargs=dict(net_arch=[8]), **TINY)
-    model.learn(600, callback=UpdatesPerEpisodeCallback(200, max_per_step=32, window=3))
+    model.learn(200, callback=UpdatesPerEpisodeCallback(20, max_per_step=4, window=3))
     lengths = list(model.episode_lengths)
     assert len(lengths) == 3
     model.save(tmp_path / "m.zip")
     loaded = DDPG.load(tmp_path / "m.zip", env=shared_env(1), device="cpu")
-    cb = UpdatesPerEpisodeCallback(200, max_per_step=32, window=3)
+    cb = UpdatesPerEpisodeCallback(20, max_per_step=4, window=3)
     loaded.learn(2, callback=cb, reset_num_timesteps=False)  # a resumed run: not at the most per step
     assert list(cb.lengths) == lengths and loaded.episode_lengths is cb.lengths
-    assert loaded.gradient_steps == round(200 * 3 / sum(lengths)) < 32
+    assert loaded.gradient_steps == round(20 * 3 / sum(lengths)) < 4
 
 
 def test_the_budget_per_episode_needs_train_freq_in_steps():

@@ -36,6 +36,22 @@ def test_an_unknown_variant_is_refused_with_the_known_ones(tmp_path):
         levers.run_variant("fast", 0, tmp_path, 10, 10)
 
 
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["base", "nope"], r"unknown variant\(s\) \['nope'\]"),
+        (["base", "--seed", "0", "-1"], "--seed -1: expected an integer from 0 to 2147483647"),
+        (["base", "--cap-episodes", "0"], "--cap-episodes 0: expected an integer >= 1"),
+        (["base", "--cap-seconds", "0"], "--cap-seconds 0: expected seconds > 0"),
+    ],
+)
+def test_bad_variants_seeds_and_caps_are_refused_before_any_run(argv, message, tmp_path, monkeypatch):
+    monkeypatch.setattr(levers, "train", lambda *a, **k: pytest.fail("trained"))
+    with pytest.raises(SystemExit, match=message):
+        levers.main([*argv, "--out", str(tmp_path / "out")])
+    assert not (tmp_path / "out").exists()
+
+
 def test_course_variants_start_from_the_course_entry(tmp_path, monkeypatch):
     calls = []
     monkeypatch.setattr(levers, "train", lambda setup, **kw: calls.append(setup) or {})

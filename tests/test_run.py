@@ -139,7 +139,7 @@ def test_a_folder_another_process_trains_is_refused_to_a_new_run_and_to_a_resume
         (["--view", "independent", "--phase-steps", "0"], "phase_steps 0: expected an integer >= 1"),
         (
             ["--phase-steps", "500"],
-            "--phase-steps times the independent view's phases; the shared view has none",
+            "phase_steps 500: the independent view's phases; the shared view has none",
         ),
     ],
 )

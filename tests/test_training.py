@@ -537,3 +537,14 @@ def test_a_selfplay_callback_off_the_selfplay_view_is_refused(tmp_path):
     with pytest.raises(ValueError, match="SelfPlayCallback needs the self-play view"):
         model.learn(10, callback=SelfPlayCallback(every=5))
     assert model.num_timesteps == 0
+
+
+def test_a_budget_per_episode_with_train_freq_in_episodes_is_refused_before_the_run_folder(tmp_path):
+    config = tiny_config(
+        tmp_path,
+        train_freq=[1, "episode"],
+        callback=[{"sb3_tennis.callbacks.UpdatesPerEpisodeCallback": {"updates": 50}}],
+    )
+    with pytest.raises(SystemExit, match=r"needs train_freq in steps; the entry has \(1, 'episode'\)"):
+        train_main(["--view", "shared", "--config", config, "--out", str(tmp_path / "run")])
+    assert not (tmp_path / "run").exists()

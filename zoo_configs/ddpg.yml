@@ -9,6 +9,9 @@
 # `course` below) with a budget of 200 gradient steps per episode in place of 4 per court step,
 # and target networks that follow 5 times faster (tau 5e-3 in place of 1e-3).
 # Measured by `python benchmarks/levers.py course-episode200-tau005 --seed S` (docs/learning.md).
+# Tuned by study shared-ddpg-entry (docs/tuning.md: 7 complete trials, seeds 100-101): its best
+# trial is this entry itself (trial 0, a value of 23,520 mean court steps to solve); the runner-up,
+# trial 8 (72,532), is levers.py's study-trial8.
 sb3_tennis/TennisShared-v0:
   n_timesteps: !!float 2e6
   env_kwargs: {n_courts: 1}
