@@ -163,7 +163,8 @@ def params_equal(a, b):
     "make",
     [
         lambda env: TD3(MADDPGPolicy, env, **TINY),
-        lambda env: DDPG(MADDPGPolicy, env, **TINY),
+        lambda env: DDPG(MADDPGPolicy, env, **{**TINY, "policy_kwargs": dict(net_arch=[16])}),  # SB3's DDPG
+        # writes n_critics=1 into the policy_kwargs it is given: not into TINY's
         lambda env: MADDPG("MlpPolicy", env, **TINY),
         lambda env: MADDPG(
             "MlpPolicy",

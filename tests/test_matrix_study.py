@@ -212,14 +212,19 @@ def test_bad_matrix_study_flags_are_refused(tmp_path):
         (["--storage", str(tmp_path / "j"), "--run", "maddpg", "--seed", "0"], "--run is one run"),
         (["--storage", str(tmp_path / "j"), "--heartbeat-interval", "0"], "expected seconds >= 1"),
         (["--storage", str(tmp_path / "j"), "--max-runs", "0"], "expected a number of runs >= 1"),
-        (["--storage", str(tmp_path / "j"), "--report", "--study-name", "nope"], "no study 'nope'"),
+        (["--storage", str(tmp_path / "j"), "--report"], "--report reads an existing matrix study; storage"),
+        (
+            ["--storage", str(tmp_path / "j"), "--publish"],
+            "--publish reads an existing matrix study; storage",
+        ),
     ]:
         with pytest.raises(SystemExit, match=re.escape(message)):
             cs.main(argv)
-    assert (
-        not (tmp_path / "j").exists()
-        or optuna.get_all_study_names(storages.open_storage(str(tmp_path / "j"))) == []
-    )
+    assert not (tmp_path / "j").exists()  # no journal made by a refused command
+    storages.open_storage(str(tmp_path / "j"))  # an existing storage without the study
+    with pytest.raises(SystemExit, match="no study 'nope'"):
+        cs.main(["--storage", str(tmp_path / "j"), "--report", "--study-name", "nope"])
+    assert optuna.get_all_study_names(storages.open_storage(str(tmp_path / "j"))) == []
 
 
 # --- two workers on the CI's PostgreSQL, one killed ----------------------------------------------

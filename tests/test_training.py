@@ -216,7 +216,8 @@ def tiny_config(tmp_path, file="tiny.yml", **extra):
 )
 def test_training_command_writes_every_file_and_resumes(tmp_path, view):
     out = tmp_path / "run"
-    setup = Setup(view=view, algo="td3", config=tiny_config(tmp_path), total_timesteps=400, phase_steps=100)
+    phases = {"phase_steps": 100} if view == "independent" else {}
+    setup = Setup(view=view, algo="td3", config=tiny_config(tmp_path), total_timesteps=400, **phases)
     summary = train(setup, out, progress_bar=False, verbose=0)
     models = ["model_player_0.zip", "model_player_1.zip"] if view == "independent" else ["model.zip"]
     for name in [*models, "scores.csv", "scores.png", "run.yml", "checkpoint/state.json"]:
@@ -272,7 +273,8 @@ def test_evaluate_plays_the_trained_policies(tmp_path, view):
     from sb3_tennis.tennis import AGENTS, TennisParallelEnv
 
     out = tmp_path / "run"
-    train(Setup(view=view, algo="ddpg", config=tiny_config(tmp_path), total_timesteps=300, phase_steps=100),
+    phases = {"phase_steps": 100} if view == "independent" else {}
+    train(Setup(view=view, algo="ddpg", config=tiny_config(tmp_path), total_timesteps=300, **phases),
           out, progress_bar=False, verbose=0)  # fmt: skip
     policy = load_court_policy(out)
     scores = evaluate(policy, episodes=3, seed=40)
