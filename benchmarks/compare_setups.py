@@ -202,12 +202,11 @@ def run_benchmark(
 
 
 def _seeds(args: argparse.Namespace) -> list[int]:
-    from sb3_tennis.train import MAX_SEED
+    from sb3_tennis.train import check_seed
 
     seeds = [args.seed] if args.run else args.seeds or ([0] if args.smoke else list(DEFAULT_SEEDS))
     for seed in seeds:
-        if not 0 <= seed <= MAX_SEED:
-            raise ValueError(f"seed {seed}: expected an integer from 0 to {MAX_SEED}")
+        check_seed(seed)
     return seeds
 
 

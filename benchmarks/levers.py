@@ -338,14 +338,13 @@ def rank(rows: list[dict[str, str]], variants: list[str], reps: int | None = Non
 
 def check_arguments(args: argparse.Namespace) -> None:
     """Every variant, seed and cap of a command, checked before any run starts."""
-    from sb3_tennis.train import MAX_SEED
+    from sb3_tennis.train import check_seed
 
     unknown = [name for name in args.variants if name not in VARIANTS]
     if unknown:
         raise ValueError(f"unknown variant(s) {unknown}; --list shows them")
     for seed in args.seed:
-        if not 0 <= seed <= MAX_SEED:
-            raise ValueError(f"--seed {seed}: expected an integer from 0 to {MAX_SEED}")
+        check_seed(seed, "--seed")
     if args.cap_episodes < 1:
         raise ValueError(f"--cap-episodes {args.cap_episodes}: expected an integer >= 1")
     if not args.cap_seconds > 0:

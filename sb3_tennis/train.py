@@ -43,6 +43,14 @@ ENV_IDS = {name: view.env_id for name, view in views.REGISTRY.items()}
 DEFAULT_VIEW, DEFAULT_ALGO = views.DEFAULT, "ddpg"  # make train: the measured best (docs/benchmark.md)
 CHECKPOINT_EVERY = 20_000  # model timesteps between checkpoints
 MAX_SEED = 2**31 - 1  # a run's seeds go up to seed + 1001 (its learners, its courts), under SB3's 2**32
+
+
+def check_seed(seed: int, label: str = "seed") -> None:
+    """A run's seed, refused outside 0..MAX_SEED with ``label`` (the flag or key) named."""
+    if not 0 <= seed <= MAX_SEED:
+        raise ValueError(f"{label} {seed}: expected an integer from 0 to {MAX_SEED}")
+
+
 RESUME_FIELDS = ("total_timesteps", "stop_on_solved", "max_episodes", "max_seconds")  # a resume takes these
 
 
