@@ -213,6 +213,15 @@ def _seeds(args: argparse.Namespace) -> list[int]:
 def _caps(args: argparse.Namespace) -> tuple[Caps, int]:
     """The caps of the flags, checked before anything is written."""
     if args.smoke:
+        given = {
+            "--cap-timesteps": args.cap_timesteps != DEFAULT_CAP,
+            "--cap-episodes": args.cap_episodes != SEED_REPORT_EPISODES,
+            "--cap-minutes": args.cap_minutes is not None,
+            "--after-solve": args.after_solve != DEFAULT_AFTER_SOLVE,
+        }
+        flags = [flag for flag, set_ in given.items() if set_]
+        if flags:
+            raise ValueError(f"--smoke runs {SMOKE_CAP} timesteps and stops: leave out {', '.join(flags)}")
         return Caps(SMOKE_CAP), 0
     for flag, value, low in (
         ("--cap-timesteps", args.cap_timesteps, 1),
@@ -341,13 +350,19 @@ def main(argv: list[str] | None = None) -> None:
     )
     args = parser.parse_args(argv)
     try:
-        if args.list:  # each row's command with the caps and folder given
-            caps, out = _caps(args)[0], args.out or DEFAULT_OUT.relative_to(ROOT)
-            for s in SETUPS:
-                print(f"{s.name:17} {s.what}\n    {s.command(caps=caps, out=out)}")
-            return
         if (args.run is None) != (args.seed is None):
             raise ValueError("--run NAME and --seed S go together")
+        if args.list:  # each selected row's command with the seeds, caps and folder given
+            if args.smoke:
+                raise ValueError("--list prints training commands; --smoke's tiny nets have none: drop one")
+            setups, caps = select([args.run] if args.run else args.only), _caps(args)[0]
+            seeds = _seeds(args) if args.run or args.seeds else ["S"]
+            out = args.out or DEFAULT_OUT.relative_to(ROOT)
+            for s in setups:
+                print(f"{s.name:17} {s.what}")
+                for seed in seeds:
+                    print(f"    {s.command(seed, caps=caps, out=out)}")
+            return
         out = args.out or (SMOKE_OUT if args.smoke else DEFAULT_OUT)
         if not (args.report or args.publish):  # training: its flags checked before anything is written
             _seeds(args), _caps(args)

@@ -282,12 +282,25 @@ def accepted_keys(algo_class: type) -> list[str]:
     return sorted(set(ZOO_KEYS) | params)
 
 
+def packaged(path: str) -> str:
+    """``zoo_configs/NAME.yml`` that is not in the working directory: the installed package's copy
+    (so that the commands of the docs work from any folder). Any other path as it is."""
+    parts = Path(path).parts
+    if Path(path).exists() or len(parts) != 2 or parts[0] != "zoo_configs":
+        return path
+    from importlib import resources
+
+    copy = Path(str(resources.files("sb3_tennis.zoo_configs").joinpath(parts[1])))
+    return str(copy) if copy.is_file() else path
+
+
 def read_entry(spec: str | Path, default_key: str | None = None) -> tuple[str, dict[str, Any]]:
     """Read ``file.yml`` (the entry ``default_key``) or ``file.yml:NAME``. Returns (name, entry)."""
     spec = str(spec)
     path, key = spec, default_key
     if ":" in spec and not Path(spec).exists():
         path, key = spec.rsplit(":", 1)
+    path = packaged(path)
     if not Path(path).is_file():
         raise ValueError(f"config file {path!r} does not exist")
     with open(path) as f:

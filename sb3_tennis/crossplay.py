@@ -29,7 +29,15 @@ import numpy as np
 
 from sb3_tennis import pretrained
 from sb3_tennis.core import AGENT_A, AGENT_B, CourtSettings
-from sb3_tennis.evaluate import EPISODES, SEED, CourtPolicy, court_of, evaluate, load_court_policy
+from sb3_tennis.evaluate import (
+    EPISODES,
+    SEED,
+    CourtPolicy,
+    check_courts,
+    court_of,
+    evaluate,
+    load_court_policy,
+)
 
 Player = CourtPolicy | str | Path  # a court policy, or what load_court_policy takes
 AXES = ("racket A (player_1, left)", "racket B (player_0, right)")  # rows, columns
@@ -143,8 +151,7 @@ def crossplay(
     different courts (``max_cycles``, ``observe_ball_velocity``) are refused in one matrix, unless
     ``court`` says which one to play on.
     """
-    if int(episodes) != episodes or episodes < 1:
-        raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
+    check_courts(episodes, seed)
     if isinstance(players, Mapping):
         names, items = [str(k) for k in players], list(players.values())
     else:
@@ -213,6 +220,7 @@ def main(argv: list[str] | None = None) -> None:
     try:
         if out.exists() and not out.is_dir():
             raise ValueError(f"--out {str(out)!r} is a file, not a folder")
+        check_courts(args.episodes, args.seed, flags="--")
         result = crossplay(args.runs, args.episodes, args.seed)
     except ValueError as e:
         sys.exit(f"error: {e}")

@@ -122,13 +122,22 @@ def court_of(policy: Callable[..., Any]) -> CourtSettings | None:
     return getattr(policy, "court", None)
 
 
+def check_courts(episodes: int, seed: int, flags: str = "") -> None:
+    """``episodes`` courts seeded ``seed``, ``seed + 1``, ...: refused unless NumPy takes every seed
+    (``flags="--"``: the messages name the command's flags)."""
+    if isinstance(episodes, bool) or int(episodes) != episodes or episodes < 1:
+        raise ValueError(f"{flags}episodes {episodes!r}: expected an integer >= 1 (one court per episode)")
+    high = 2**32 - int(episodes)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= high:
+        raise ValueError(f"{flags}seed {seed!r}: expected an integer from 0 to {high} (court i: seed + i)")
+
+
 def evaluate(
     policy: CourtPolicy, episodes: int = 100, seed: int = 0, court: CourtSettings | None = None
 ) -> list[float]:
     """Scores of ``episodes`` episodes, one per court, played side by side on ``court`` (default: the
     one the policy was trained on, see :func:`load_court_policy`, else the default court)."""
-    if int(episodes) != episodes or episodes < 1:
-        raise ValueError(f"episodes {episodes!r}: expected an integer >= 1 (one court per episode)")
+    check_courts(episodes, seed)
     court = court or court_of(policy) or CourtSettings()
     courts = court.courts(episodes, autoreset=True)
     obs = courts.reset(seed=seed)
@@ -167,6 +176,7 @@ def main(argv: list[str] | None = None) -> None:
             check_video_path(args.video)
         if args.video_steps is not None and args.video_steps < 1:
             raise ValueError(f"--video-steps {args.video_steps}: expected an integer >= 1")
+        check_courts(args.episodes, args.seed, flags="--")
         policy = load_court_policy(args.path)
         scores = evaluate(policy, args.episodes, args.seed)
     except ValueError as e:

@@ -8,7 +8,8 @@ boundary, never inside an episode.
 
 The callbacks given to :meth:`IndependentLearners.learn` see one training: ``on_training_start``
 and ``on_training_end`` once, ``num_timesteps`` the two learners' sum, and ``training_env``,
-``logger`` and ``locals`` those of the learner that is stepping.
+``locals`` and every other attribute of the model (``logger``, ``train_freq``, ``replay_buffer``,
+...) those of the learner that is stepping.
 """
 
 from __future__ import annotations
@@ -161,17 +162,12 @@ class IndependentLearners:
         callback.on_training_end()
         return self
 
-    # --- what SB3 callbacks read from "the model": the stepping learner's ----------------------
-    @property
-    def logger(self) -> Any:
-        return self.models[self.current].logger
-
-    def get_env(self) -> Any:
-        return self.models[self.current].get_env()
-
-    @property
-    def policy(self) -> Any:
-        return self.models[self.current].policy
+    def __getattr__(self, name: str) -> Any:
+        """What SB3 callbacks read from "the model" (``logger``, ``get_env()``, ``policy``,
+        ``train_freq``, ``replay_buffer``, ...): the stepping learner's."""
+        if name.startswith("__") or "models" not in self.__dict__:
+            raise AttributeError(name)
+        return getattr(self.models[self.current], name)
 
     # --- saving ----------------------------------------------------------------------------------
     def save(self, folder: str | Path) -> list[Path]:

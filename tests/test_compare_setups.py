@@ -439,6 +439,9 @@ def test_the_ranking_leaves_out_unfinished_runs_and_names_them(tmp_path, monkeyp
         (["--run", "shared-ddpg", "--seed", str(2**32)], "seed 4294967296: expected an integer from 0"),
         (["--report", "--out", "missing"], "--report reads the run folders under missing: no such folder"),
         (["--report", "--storage", "missing.log"], "storage 'missing.log' does not exist"),
+        (["--smoke", "--cap-minutes", "5", "--after-solve", "9"], "leave out --cap-minutes, --after-solve$"),
+        (["--smoke", "--cap-episodes", "-1"], "--smoke runs 400 timesteps and stops: leave out --cap-ep"),
+        (["--list", "--smoke"], "--smoke's tiny nets have none"),
     ],
 )
 def test_bad_flags_are_refused_before_anything_is_written(argv, message, tmp_path, monkeypatch):
@@ -458,3 +461,13 @@ def test_the_listed_commands_carry_the_caps_and_folder_given(capsys):
     assert line in listed and listed.count("--max-episodes 1000 --max-seconds 1800") == 13
     cs.main(["--list"])
     assert "--max-episodes 2450 --out benchmarks/results/shared-ddpg/seedS" in capsys.readouterr().out
+
+
+def test_the_list_follows_the_setups_and_seeds_asked_for(capsys):
+    cs.main(["--list", "--only", "maddpg", "seed-report", "--seeds", "3", "4"])
+    listed = capsys.readouterr().out
+    assert listed.count("python -m sb3_tennis.train") == 4 and "--algo td3" not in listed
+    assert "--config zoo_configs/ddpg.yml:seed-report --seed 4 " in listed and "/maddpg/seed3" in listed
+    cs.main(["--list", "--run", "joint-td3", "--seed", "7"])
+    listed = capsys.readouterr().out
+    assert listed.count("python -m sb3_tennis.train") == 1 and "--algo td3 --seed 7 " in listed

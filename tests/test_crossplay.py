@@ -102,7 +102,8 @@ def test_bad_input_is_refused_before_any_play(tiny_runs, tmp_path):
     (tmp_path / "empty").mkdir()
     (tmp_path / "file").write_text("")
     for args, match in [
-        ([run, "--episodes", "0"], "episodes must be a positive integer, got 0"),
+        ([run, "--episodes", "0"], "--episodes 0: expected an integer >= 1"),
+        ([run, "--seed", "-1"], r"--seed -1: expected an integer from 0 to 4294967196"),
         ([run, run], r"more than once: \['selfplay'\]"),
         (
             [run, f"{run}/model.zip"],

@@ -69,6 +69,7 @@ class Whole(BaseCallback):
         super().__init__()
         self.starts = self.ends = 0
         self.timesteps = []
+        self.read = set()  # what it read from "the model"
 
     def _on_training_start(self):
         self.starts += 1
@@ -78,6 +79,9 @@ class Whole(BaseCallback):
 
     def _on_step(self):
         self.timesteps.append(self.num_timesteps)
+        stepper = self.model.models[self.model.current]
+        model = self.model
+        self.read.add((id(model.replay_buffer), model.train_freq.frequency, self.logger is stepper.logger))
         return True
 
 
@@ -96,6 +100,9 @@ def test_independent_learners_swap_opponents_only_between_episodes():
     assert [int(m.num_timesteps) for m in trainer.models] == [200, 200] and trainer.num_timesteps == 400
     assert (whole.starts, whole.ends) == (1, 1)  # one training, whatever the phases
     assert whole.timesteps == sorted(whole.timesteps) and whole.timesteps[-1] == 400
+    assert whole.read == {(id(m.replay_buffer), 1, True) for m in trainer.models}  # the stepper's
+    with pytest.raises(AttributeError, match="no_such_thing"):
+        _ = trainer.no_such_thing
     swaps = 0
     for w in watchers:
         for changed, ended in w.changes:

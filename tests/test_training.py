@@ -446,10 +446,15 @@ def test_evaluate_refuses_bad_arguments_before_playing(tmp_path, monkeypatch):
     out = tmp_path / "run"
     train(Setup(view="joint", algo="ddpg", config=tiny_config(tmp_path), total_timesteps=100), out,
           progress_bar=False, verbose=0)  # fmt: skip
-    with pytest.raises(SystemExit, match=r"episodes 0: expected an integer >= 1"):
+    monkeypatch.setattr(evaluate, "load_court_policy", lambda *a: pytest.fail("loaded before the check"))
+    with pytest.raises(SystemExit, match=r"--episodes 0: expected an integer >= 1"):
         evaluate.main([str(out), "--episodes", "0"])
-    with pytest.raises(SystemExit, match=r"seeds must be non-negative integers, got -1"):
+    with pytest.raises(SystemExit, match=r"--seed -1: expected an integer from 0 to 4294967196 \(court i"):
         evaluate.main([str(out), "--seed", "-1"])
+    with pytest.raises(SystemExit, match=r"--seed 4294967290: expected an integer from 0 to 4294967286"):
+        evaluate.main([str(out), "--seed", "4294967290", "--episodes", "10"])  # court 9 past NumPy's seeds
+    monkeypatch.undo()
+    assert len(evaluate.evaluate(evaluate.load_court_policy(out), 2, 2**32 - 2)) == 2  # the last seeds work
     monkeypatch.setattr(evaluate, "evaluate", lambda *a, **k: pytest.fail("evaluated before the check"))
     with pytest.raises(SystemExit, match=r"video path 'x.mp4' must end in .gif"):
         evaluate.main([str(out), "--video", "x.mp4"])

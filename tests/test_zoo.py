@@ -302,3 +302,17 @@ def test_a_replay_buffer_class_reaches_rl_zoo3_as_the_class_not_as_code_to_eval(
     conf.write_text(yaml.safe_dump({env_id: entry}))
     read = zoo_reading.rl_zoo3_reading("td3", env_id, conf, manager_class=zoo.TennisExperimentManager)
     assert read["algo_kwargs"]["replay_buffer_class"] is ReplayBuffer  # rl_zoo3 itself would eval the string
+
+
+def test_the_docs_zoo_config_paths_work_from_any_folder(tmp_path, monkeypatch):
+    from sb3_tennis.config import read_entry
+
+    here = read_entry("zoo_configs/ddpg.yml:seed-report")
+    monkeypatch.chdir(tmp_path)
+    assert read_entry("zoo_configs/ddpg.yml:seed-report") == here  # the installed copy
+    (tmp_path / "zoo_configs").mkdir()
+    (tmp_path / "zoo_configs" / "ddpg.yml").write_text("seed-report: {batch_size: 64}\n")
+    local = read_entry("zoo_configs/ddpg.yml:seed-report")
+    assert local == ("seed-report", {"batch_size": 64})  # a file in the working directory comes first
+    with pytest.raises(ValueError, match="'zoo_configs/nope.yml' does not exist"):
+        read_entry("zoo_configs/nope.yml:x")
