@@ -221,6 +221,12 @@ class ActionNoiseCallback(BaseCallback):
             raise ValueError("final_sigma and decay_steps go together")
         name = type(self).__name__
         check_arguments(name, sigma=(sigma, NONNEGATIVE), theta=(theta, NONNEGATIVE), dt=(dt, POSITIVE))
+        pull, step = ("theta", theta) if noise_type == "course-ou" else ("theta * dt", theta * dt)
+        if noise_type != "normal" and step >= 2:  # course-ou has no dt
+            raise ValueError(
+                f"{name}: {pull} = {step:g}: expected < 2 "
+                f"(each step multiplies the noise by 1 - {pull}, so it would diverge)"
+            )
         if decay_steps is not None:
             check_arguments(name, final_sigma=(final_sigma, NONNEGATIVE), decay_steps=(decay_steps, COUNT))
         self.noise_type, self.sigma, self.theta, self.dt = noise_type, sigma, theta, dt

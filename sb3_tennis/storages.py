@@ -4,6 +4,7 @@ journal file, which has none, the retry of trials whose local worker process is 
 
 from __future__ import annotations
 
+import datetime
 import importlib.util
 import os
 import re
@@ -16,6 +17,7 @@ from typing import Any
 import optuna
 
 CONNECT_TIMEOUT = 5  # seconds, for the reachability check of a database
+UNMARKED_AFTER = 600  # seconds: a RUNNING trial that names no worker by then has lost it
 DRIVERS = {  # a database URL without a driver: the first of these that is installed
     "postgresql": [("psycopg2", "psycopg2"), ("psycopg", "psycopg")],
     "mysql": [("pymysql", "pymysql"), ("mysqldb", "MySQLdb")],
@@ -51,7 +53,16 @@ def mark_worker(trial: optuna.Trial) -> None:
 def open_storage(
     spec: str, heartbeat_interval: int = 30, grace_period: int | None = None, max_retry: int | None = 3
 ) -> optuna.storages.BaseStorage:
-    """A journal file (a path), or a database URL checked to be reachable first."""
+    """A journal file (a path), or a database URL checked to be reachable first. A trial of a
+    database is stale once it has sent no heartbeat for ``grace_period`` seconds (default
+    ``2 * heartbeat_interval``), which must be longer than the interval: else live trials look dead."""
+    if heartbeat_interval < 1:  # the flags of tune.py and compare_setups.py
+        raise StorageError(f"--heartbeat-interval {heartbeat_interval}: expected seconds >= 1")
+    if grace_period is not None and grace_period <= heartbeat_interval:
+        raise StorageError(
+            f"--grace-period {grace_period}: expected more seconds than --heartbeat-interval "
+            f"({heartbeat_interval}), or a live worker's trial would be failed between two heartbeats"
+        )
     if "://" not in spec:
         path = Path(spec)
         if path.is_dir():
@@ -88,8 +99,10 @@ def open_storage(
     engine_kwargs: dict[str, Any] = {}
     if backend == "sqlite":
         db = url.database or ""
-        if db and db != ":memory:" and not Path(db).resolve().parent.is_dir():
-            raise StorageError(f"storage URL {shown!r}: folder {str(Path(db).parent)!r} does not exist")
+        if db and db != ":memory:":  # its folder made, as a journal file's is
+            if Path(db).parent.exists() and not Path(db).parent.is_dir():
+                raise StorageError(f"storage URL {shown!r}: {str(Path(db).parent)!r} is not a folder")
+            Path(db).parent.mkdir(parents=True, exist_ok=True)
     else:
         engine_kwargs = {"connect_args": {"connect_timeout": CONNECT_TIMEOUT}, "pool_pre_ping": True}
     try:
@@ -164,7 +177,9 @@ def fail_dead_workers(
     with :func:`retry_trial`. The trials failed, by number: whether each was queued again. A process
     with the trial's pid but another start (``"worker_started"``) is a new one that got the dead
     worker's pid. Called while this process runs no trial: a RUNNING trial that names this process's
-    own pid is then a dead process's, whose pid was given again (a restarted container)."""
+    own pid is then a dead process's, whose pid was given again (a restarted container). A RUNNING
+    trial that names no worker ``UNMARKED_AFTER`` seconds after it started was left by a worker
+    killed between Optuna's ``ask()`` and :func:`mark_worker` (a live one names itself at once)."""
 
     def alive(pid: int, started: int | None) -> bool:
         if pid == os.getpid():
@@ -179,10 +194,17 @@ def fail_dead_workers(
 
     study_id = storage.get_study_id_from_name(study.study_name)
     failed = {}
-    for trial in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
-        host, _, pid = str(trial.user_attrs.get("worker", "")).rpartition(":")
+
+    def dead(trial: optuna.trial.FrozenTrial) -> bool:
+        if "worker" not in trial.user_attrs:
+            since = trial.datetime_start
+            return since is not None and (datetime.datetime.now() - since).total_seconds() > UNMARKED_AFTER
+        host, _, pid = str(trial.user_attrs["worker"]).rpartition(":")
         started = trial.user_attrs.get("worker_started")
-        if host == socket.gethostname() and pid.isdigit() and not alive(int(pid), started):
+        return host == socket.gethostname() and pid.isdigit() and not alive(int(pid), started)
+
+    for trial in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
+        if dead(trial):
             trial_id = storage.get_trial_id_from_study_id_trial_number(study_id, trial.number)
             try:
                 storage.set_trial_state_values(trial_id, optuna.trial.TrialState.FAIL)
@@ -196,7 +218,11 @@ def storage_file(spec: str) -> Path | None:
     """The file of a journal or SQLite storage (None for a database server)."""
     if "://" not in spec:
         return Path(spec)
-    return Path(spec.removeprefix("sqlite:///")) if spec.startswith("sqlite:///") else None
+    if not spec.startswith("sqlite:///"):
+        return None
+    import sqlalchemy
+
+    return Path(sqlalchemy.engine.make_url(spec).database or "")  # without a ?query
 
 
 def shown_storage(spec: str) -> str:

@@ -2,9 +2,9 @@
 
     python tune.py --view shared --algo td3                      # 10 trials, 2 seeds of 100k timesteps
     python tune.py --view shared --algo td3 --n-trials 20        # again: 20 more trials, same study
-    python tune.py --view joint --algo ddpg --n-timesteps 50000 --export tuned.yml
+    python tune.py --view joint --algo ddpg --n-timesteps 50000 --export joint-ddpg.yml
     python tune.py --storage postgresql://user:pw@db-host/optuna --study-name tennis-td3   # every worker
-    python tune.py --study-name shared-td3-local-100000 --n-trials 0 --export tuned.yml  # export only
+    python tune.py --study-name shared-td3-local-100000 --n-trials 0 --export shared-td3.yml  # export only
     python tune.py --view shared --algo ddpg --space entry      # around the zoo entry, which runs first
 
 Every trial is a run of the training command (``sb3_tennis.train.train``) on a zoo entry: the
@@ -44,6 +44,7 @@ runs ``--n-trials`` trials.
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import math
 import os
@@ -64,7 +65,7 @@ import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_tennis import views
-from sb3_tennis.callbacks import UPDATE_CALLBACKS, callback_items, callback_name
+from sb3_tennis.callbacks import UPDATE_CALLBACKS, ActionNoiseCallback, callback_items, callback_name
 from sb3_tennis.run import Run
 from sb3_tennis.score import SOLVED_MEAN, ScoreTracker
 from sb3_tennis.storages import (
@@ -234,6 +235,11 @@ def _entry_callback(entry: dict[str, Any], name: str) -> tuple[str, dict[str, An
     return None
 
 
+def noise_default(name: str) -> Any:
+    """The default of an ``ActionNoiseCallback`` argument (an entry that leaves it out has it)."""
+    return inspect.signature(ActionNoiseCallback).parameters[name].default
+
+
 def entry_values(entry: dict[str, Any], algo: str) -> dict[str, Any]:
     """The entry's own values of the ``--space entry`` parameters (its baseline trial's params).
     Raises TuneError naming a value outside the space, or a lever the entry lacks."""
@@ -255,7 +261,7 @@ def entry_values(entry: dict[str, Any], algo: str) -> dict[str, Any]:
     values: dict[str, Any] = {
         "learning_rate": default("learning_rate"),
         "tau": default("tau"),
-        "noise_sigma": noise[1].get("sigma"),
+        "noise_sigma": noise[1].get("sigma", noise_default("sigma")),
         "batch_size": default("batch_size"),
         "updates_per_episode": updates[1].get("updates") if updates else 0,
     }
@@ -608,7 +614,7 @@ def make_pruner(
     """The pruner, on a trial's ``seeds`` x ``reports_per_seed`` reports; none before half of the
     first seed (a quarter of a seed in, most runs have scored nothing yet)."""
     check_pruner(name)
-    first = max(1, reports_per_seed // 2)  # the first report that may prune
+    first = max(1, math.ceil(reports_per_seed / 2))  # the first report that may prune: at half or later
     if name == "median":
         return optuna.pruners.MedianPruner(
             n_startup_trials, n_warmup_steps=first if reports_per_seed > 1 else 0
@@ -852,8 +858,8 @@ def export_entry(study: optuna.Study, trial: optuna.trial.FrozenTrial, setup: St
         f"# {setup.algo.upper()} on the {setup.view} view ({setup.obs} observations), tuned by tune.py:\n"
         f"# study {study.study_name!r}, trial {trial.number} of {len(study.trials)}, "
         f"objective {trial.value:,.0f}\n"
-        f"# ({OBJECTIVE}: court steps to solve, the mean over {setup.seeds} seeds of {setup.n_timesteps} "
-        "timesteps each).\n"
+        f"# ({setup.objective}: court steps to solve, the mean over {setup.seeds} seeds of "
+        f"{setup.n_timesteps} timesteps each).\n"
         f"# Train: python -m sb3_tennis.train --view {setup.view} --algo {setup.algo} --obs {setup.obs} "
         f"--config {path}\n"
     )
@@ -889,6 +895,13 @@ def parser() -> argparse.ArgumentParser:
         type=int,
         default=0,
         help="the first seed of every trial's runs; with the process id, the sampler's seed",
+    )
+    p.add_argument(
+        "--sampler-seed",
+        type=int,
+        default=None,
+        help="the sampler's seed as it is: one worker then proposes the same trials on every run "
+        "(default: --seed mixed with the process id, so that workers started together differ)",
     )
     p.add_argument(
         "--seeds-per-trial",
@@ -975,8 +988,14 @@ def check_args(args: argparse.Namespace) -> StudySetup:
         if getattr(args, flag) <= 0:
             raise TuneError(f"--{flag.replace('_', '-')} {getattr(args, flag)}: must be > 0")
     for flag in ("grace_period", "max_minutes", "reports_per_seed"):
-        if getattr(args, flag) is not None and getattr(args, flag) <= 0:
-            raise TuneError(f"--{flag.replace('_', '-')} {getattr(args, flag)}: must be > 0")
+        value = getattr(args, flag)
+        if value is not None and not (value > 0 and math.isfinite(value)):  # NaN included
+            raise TuneError(f"--{flag.replace('_', '-')} {value}: must be > 0")
+    if args.sampler_seed is not None and not 0 <= args.sampler_seed < 2**32:
+        raise TuneError(f"--sampler-seed {args.sampler_seed}: expected an integer from 0 to {2**32 - 1}")
+    for flag, path in (("--out", args.out), ("--export", args.export)):
+        if path is not None and Path(path).exists() and (flag == "--out") != Path(path).is_dir():
+            raise TuneError(f"{flag} {path!r}: expected {'a folder' if flag == '--out' else 'a file'}")
     if args.seed + args.seeds_per_trial - 1 > MAX_SEED:
         raise TuneError(
             f"--seed {args.seed} with --seeds-per-trial {args.seeds_per_trial}: a trial's last seed "
@@ -1008,13 +1027,53 @@ def check_args(args: argparse.Namespace) -> StudySetup:
     )  # fmt: skip
 
 
+FOLDER_MARKER = "study.json"  # in a study's folder: the study it holds
+
+
+def storage_identity(spec: str) -> str:
+    """One storage however it is spelled: a journal or SQLite file's absolute path, else the URL
+    without its password."""
+    file = storage_file(spec)
+    return str(file.resolve()) if file is not None else shown_storage(spec)
+
+
+def check_outputs(folder: Path, export: Path | None, name: str, storage: str) -> Callable[[], None]:
+    """Refuse a study folder that holds another study's trials (another name, or the same name in
+    another storage), and an ``--export`` file that is not this study's: they would be overwritten.
+    Returns what marks the folder as this study's (``study.json``), called once the study is open."""
+    mine = {"study": name, "storage": storage_identity(storage)}
+    marker = folder / FOLDER_MARKER
+    if marker.is_file() and (theirs := json.loads(marker.read_text())) != mine:
+        raise TuneError(
+            f"--out {str(folder)!r} holds the trials of study {theirs['study']!r} in {theirs['storage']!r} "
+            f"({marker}); this is study {name!r} in {mine['storage']!r}: give another --out"
+        )
+    if export is not None and export.is_file():
+        second = export.read_text().splitlines()[1:2]  # export_entry's header names the study there
+        if not (second and second[0].startswith(f"# study {name!r},")):
+            raise TuneError(
+                f"--export {str(export)!r} exists and is not an export of study {name!r}: "
+                "give a new file (an export replaces the whole file)"
+            )
+
+    def claim() -> None:
+        folder.mkdir(parents=True, exist_ok=True)
+        if not marker.is_file():
+            marker.write_text(json.dumps(mine, indent=1) + "\n")
+
+    return claim
+
+
 def tune(argv: list[str] | None = None) -> dict[str, Any]:
     """The command, without the exit: returns the summary it prints last. Raises TuneError."""
     args = parser().parse_args(argv)
     setup = check_args(args)
-    sampler = make_sampler(args.sampler, sampler_seed(args.seed), args.n_startup_trials)
+    seed = sampler_seed(args.seed) if args.sampler_seed is None else args.sampler_seed
+    sampler = make_sampler(args.sampler, seed, args.n_startup_trials)
     suffix = "-entry" if setup.space == "entry" else ""
     name = args.study_name or f"{setup.view}-{setup.algo}-{setup.obs}-{setup.n_timesteps}{suffix}"
+    folder = Path(args.out or f"studies/{name}")
+    claim = check_outputs(folder, Path(args.export) if args.export else None, name, args.storage)
     if args.n_trials == 0 and (file := storage_file(args.storage)) is not None and not file.is_file():
         raise TuneError(f"--n-trials 0 reports on an existing study; storage {args.storage!r} does not exist")
     storage = open_storage(args.storage, args.heartbeat_interval, args.grace_period, args.max_retry)
@@ -1044,7 +1103,7 @@ def tune(argv: list[str] | None = None) -> dict[str, Any]:
         for number, queued in fail_dead_workers(study, storage, args.max_retry).items():
             again = "queued again" if queued else f"{args.max_retry} retries already: not queued again"
             print(f"trial {number}: its worker process is gone: FAIL, {again}")
-    folder = Path(args.out or f"studies/{name}")
+    claim()
     print(
         f"study {name!r} in {shown_storage(args.storage)}: {len(study.trials)} trials so far; "
         f"{args.n_trials} more of {setup.seeds} seeds x {setup.n_timesteps} timesteps "

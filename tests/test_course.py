@@ -79,6 +79,21 @@ def test_noise_callback_installs_course_ou_per_row_and_decays_its_sigma():
     assert np.allclose(noises[0]._sigma, 0.05)
 
 
+def test_a_noise_pull_that_would_diverge_is_refused():
+    for noise_type, kwargs, message in [
+        (
+            "course-ou",
+            {"theta": 2.5},
+            r"theta = 2.5: expected < 2 \(each step multiplies the noise by 1 - th",
+        ),
+        ("ornstein-uhlenbeck", {"theta": 0.5, "dt": 4}, r"theta \* dt = 2: expected < 2"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            ActionNoiseCallback(noise_type, **kwargs)
+    ActionNoiseCallback("course-ou", theta=1.9, dt=4)  # course-ou has no dt
+    ActionNoiseCallback("normal", theta=5)  # nor any pull
+
+
 def test_seed_report_entry_uses_the_course_noise():
     entry = read_entry(zoo_config_path("ddpg"), "seed-report")[1]
     (noise,) = [c["sb3_tennis.callbacks.ActionNoiseCallback"] for c in entry["callback"]]

@@ -146,6 +146,18 @@ def test_a_dead_local_workers_run_is_failed_and_queued_again_on_a_journal(tmp_pa
     assert study.get_trials() == before
 
 
+def test_a_trial_whose_worker_died_before_naming_itself_is_failed_once_it_is_old(tmp_path, monkeypatch):
+    study = journal_matrix(tmp_path)
+    unnamed = study.ask()  # RUNNING, and no worker named: killed between ask() and mark_worker, or not yet
+    unnamed.suggest_categorical("setup", SETUPS), unnamed.suggest_categorical("seed", [0, 1])
+    storage = storages.open_storage(str(tmp_path / "journal.log"))
+    assert storages.fail_dead_workers(study, storage) == {}  # a live worker names itself within moments
+    monkeypatch.setattr(storages, "UNMARKED_AFTER", 0)
+    assert storages.fail_dead_workers(study, storage) == {unnamed.number: True}
+    retry = study.get_trials(states=(TrialState.WAITING,))
+    assert [r.params for r in retry] == [study.trials[unnamed.number].params]
+
+
 @pytest.mark.slow
 def test_a_run_queued_again_keeps_the_grid_order_and_an_interrupt_anywhere_queues_it(tmp_path, monkeypatch):
     """A Ctrl-C outside training (here: as a run starts) queues the run again; its copy runs first,

@@ -352,6 +352,11 @@ def test_an_entry_study_starts_with_the_entry_as_it_is_once(tmp_path, monkeypatc
         ),
         (["--n-timesteps", "0"], "--n-timesteps 0: must be > 0"),
         (["--reports-per-seed", "0"], "--reports-per-seed 0: must be > 0"),
+        (["--max-minutes", "nan"], "--max-minutes nan: must be > 0"),
+        (["--sampler-seed", "-1"], "--sampler-seed -1: expected an integer from 0 to 4294967295"),
+        (["--out", "pyproject.toml"], "--out 'pyproject.toml': expected a folder"),
+        (["--export", "."], "--export '.': expected a file"),
+        (["--export", "pyproject.toml"], "--export 'pyproject.toml' exists and is not an export of study"),
         (["--seed", "-1"], "seed -1: expected an integer from 0 to 2147483647"),
         (["--seed", str(2**32)], "seed 4294967296: expected an integer from 0 to 2147483647"),
         (["--seed", str(2**31 - 1), "--seeds-per-trial", "2"], "a trial's last seed must be <= 2147483647"),
@@ -361,7 +366,11 @@ def test_an_entry_study_starts_with_the_entry_as_it_is_once(tmp_path, monkeypatc
             ["--storage", "postgresql://u:secret@host:5x/db"],  # the password hidden, in a bad URL too
             "malformed storage URL 'postgresql://u:***@host:5x/db'",
         ),
-        (["--storage", "sqlite:///no/such/folder/x.db"], "folder 'no/such/folder' does not exist"),
+        (["--storage", "sqlite:///pyproject.toml/x.db"], "'pyproject.toml' is not a folder"),
+        (
+            ["--storage", "sqlite:///x.db", "--heartbeat-interval", "10", "--grace-period", "10"],
+            "--grace-period 10: expected more seconds than --heartbeat-interval (10)",
+        ),
         (
             ["--storage", "postgresql://postgres:secret@127.0.0.1:1/test"],
             "cannot connect to storage 'postgresql://postgres:***@127.0.0.1:1/test'",
@@ -370,13 +379,16 @@ def test_an_entry_study_starts_with_the_entry_as_it_is_once(tmp_path, monkeypatc
 )
 def test_bad_input_fails_fast_naming_the_value(argv, message, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
+    (tmp_path / "pyproject.toml").write_text("")  # a file where a folder is expected
     start = time.perf_counter()
     with pytest.raises(SystemExit) as e:
         tuning.main([*FAST, "--n-trials", "1", *argv])
     assert message in str(e.value.code) and str(e.value.code).startswith("error: ")
     assert "secret" not in str(e.value.code)
     assert time.perf_counter() - start < 10
-    assert not (tmp_path / "studies").exists()  # no storage made, nothing trained
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "pyproject.toml"
+    ]  # no storage made, nothing trained
 
 
 def test_a_study_of_another_setup_is_refused_before_training(tmp_path, monkeypatch):
@@ -523,20 +535,23 @@ def test_reports_within_a_seed_and_those_a_seed_stopped_before(tmp_path, monkeyp
     assert values == sorted(values, reverse=True) and trial.value == pytest.approx(values[-1])
 
 
+@pytest.mark.parametrize("reports", [2, 3, 4, 5])
 @pytest.mark.parametrize("name", ["median", "hyperband"])
-def test_no_pruning_before_half_of_the_first_seed(name):
-    study = optuna.create_study(pruner=tuning.make_pruner(name, 0, 2, 4))
+def test_no_pruning_before_half_of_the_first_seed(name, reports):
+    study = optuna.create_study(pruner=tuning.make_pruner(name, 0, 2, reports))
+    steps = range(1, 2 * reports + 1)
     for _ in range(4):  # trials that did far better at every report
-        study.add_trial(optuna.create_trial(value=1.0, intermediate_values=dict.fromkeys(range(1, 9), 1.0)))
-    verdicts = []
-    for step in (1, 2):
+        study.add_trial(optuna.create_trial(value=1.0, intermediate_values=dict.fromkeys(steps, 1.0)))
+    verdicts = {}
+    for step in range(1, reports + 1):  # report ``step`` of the first seed: at step / reports of it
         trial = study.ask()
         for s in range(1, step + 1):
             trial.report(100.0, s)
-        verdicts.append(trial.should_prune())
+        verdicts[step] = trial.should_prune()
         study.tell(trial, state=TrialState.PRUNED)
-    assert not verdicts[0]  # a quarter in: not yet
-    assert verdicts[1] or name == "hyperband"  # halfway: the median prunes (Hyperband: by bracket)
+    assert not any(v for step, v in verdicts.items() if step / reports < 0.5)  # before half: never
+    half = math.ceil(reports / 2)
+    assert verdicts[half] or name == "hyperband"  # at half or just past it the median prunes
 
 
 def test_the_trial_callback_reports_each_checkpoint_once_and_none_once_solved():
@@ -630,10 +645,11 @@ def test_two_workers_share_one_postgres_study(pg_study, tmp_path):
     for summary in (a, b):
         seen = [trials[n] for n in summary["finished"]]
         assert set(summary["ran"]) <= set(summary["finished"])
-        assert summary["best"]["value"] == max(t.value for t in seen)
+        assert summary["best"]["value"] == min(t.value for t in seen)  # the study minimises
     last = max((a, b), key=lambda s: len(s["finished"]))
     assert last["finished"] == [0, 1, 2, 3]
-    assert last["best"]["number"] == max(trials, key=lambda t: t.value).number
+    study = optuna.load_study(study_name=pg_study, storage=storage)
+    assert last["best"]["number"] == tuning.best_trial(study, trials).number
 
 
 @pytest.mark.slow
@@ -901,3 +917,53 @@ def test_a_trial_that_fails_before_its_first_episode_shows_the_real_error(tmp_pa
     assert trial.user_attrs["error"] == "RuntimeError: the callback failed before the first episode"
     line = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("trial 0 FAIL"))
     assert "[RuntimeError: the callback failed before the first episode]" in line
+
+
+def test_a_study_folder_and_an_export_are_never_another_studys(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    setup = tuning.StudySetup("shared", "td3", "local", BUDGET)
+    tuning.open_study(storages.open_storage(tuning.DEFAULT_STORAGE), "s", setup)
+    tuning.main(["--study-name", "s", "--n-trials", "0", "--no-progress-bar"])  # its folder: studies/s
+    marker = json.loads((tmp_path / "studies" / "s" / "study.json").read_text())
+    assert marker == {"study": "s", "storage": str(tmp_path / "studies" / "journal.log")}
+    tuning.open_study(storages.open_storage("other.log"), "s", setup)  # the same name, another storage
+    report = ["--study-name", "s", "--storage", "other.log", "--n-trials", "0", "--no-progress-bar"]
+    with pytest.raises(
+        SystemExit, match=r"--out 'studies/s' holds the trials of study 's' in '.*/journal.log'"
+    ):
+        tuning.main(report)  # its trial files would overwrite the first study's
+    tuning.main([*report, "--out", "o"])
+    assert json.loads((tmp_path / "o" / "study.json").read_text())["storage"] == str(tmp_path / "other.log")
+    mine = tmp_path / "mine.yml"  # an earlier export of this study: replaced by the next
+    mine.write_text(
+        "# TD3 on the shared view (local observations), tuned by tune.py:\n# study 's', trial 0 of 1\n"
+    )
+    tuning.check_outputs(tmp_path / "o", mine, "s", "other.log")
+    with pytest.raises(
+        tuning.TuneError, match="--export '.*mine.yml' exists and is not an export of study 't'"
+    ):
+        tuning.check_outputs(tmp_path / "o2", mine, "t", "other.log")
+
+
+def test_the_entry_space_reads_a_noise_callback_without_sigma_at_its_default():
+    entry = tuning.project_entry("shared", "ddpg")
+    entry["callback"] = ["sb3_tennis.callbacks.ActionNoiseCallback", *entry["callback"][1:]]
+    assert tuning.entry_values(entry, "ddpg")["noise_sigma"] == 0.2
+
+
+def test_a_sqlite_url_with_a_query_is_its_file():
+    assert storages.storage_file("sqlite:///sub/x.db?timeout=30") == Path("sub/x.db")
+    assert storages.storage_file("postgresql://u@h/db") is None
+    assert storages.storage_file("j.log") == Path("j.log")
+
+
+@pytest.mark.slow
+def test_a_sampler_seed_repeats_the_study(tmp_path, monkeypatch):
+    params = []
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        monkeypatch.chdir(tmp_path / folder)
+        seeded = ["--sampler", "random", "--sampler-seed", "7", "--pruner", "none"]
+        summary = tuning.main(["--n-trials", "2", *seeded, *FAST, *ONE_SEED])
+        params.append([t.params for t in load(tmp_path / folder, summary).trials])
+    assert params[0] == params[1] and params[0][0] != params[0][1]
