@@ -8,6 +8,7 @@ solved or a cap, and report episodes, environment steps, gradient steps and wall
     python benchmarks/compare_setups.py --report                # no training: CSV, plots, table
     python benchmarks/compare_setups.py --publish               # and the table into docs/benchmark.md
     python benchmarks/compare_setups.py --list                  # the matrix, with each row's command
+    python benchmarks/compare_setups.py --list --only maddpg --seeds 0 1   # those rows and seeds only
     python benchmarks/compare_setups.py --smoke                 # CI: 1 seed, 400 timesteps, tiny nets
     python benchmarks/compare_setups.py --storage postgresql://user@host/db   # a worker (any machine)
     python benchmarks/compare_setups.py --storage postgresql://user@host/db --report   # from the storage
@@ -319,7 +320,11 @@ def main(argv: list[str] | None = None) -> None:
         action="store_true",
         help="--report, then the table into docs/benchmark.md, the plots and runs.csv into docs/",
     )
-    parser.add_argument("--list", action="store_true", help="print the matrix and each row's command")
+    parser.add_argument(
+        "--list",
+        action="store_true",
+        help="print the matrix's rows (--only, --run) and their commands (--seeds)",
+    )
     parser.add_argument("--smoke", action="store_true", help=f"CI: seed 0, {SMOKE_CAP} timesteps, tiny nets")
     parser.add_argument("--progress-bar", action="store_true")
     distributed = parser.add_argument_group(

@@ -285,7 +285,7 @@ def accepted_keys(algo_class: type) -> list[str]:
 def packaged(path: str) -> str:
     """``zoo_configs/NAME.yml`` that is not in the working directory: the installed package's copy
     (so that the commands of the docs work from any folder). Any other path as it is."""
-    parts = Path(path).parts
+    parts = str(path).replace("\\", "/").split("/")  # as written: ./zoo_configs/... is this folder's
     if Path(path).exists() or len(parts) != 2 or parts[0] != "zoo_configs":
         return path
     from importlib import resources

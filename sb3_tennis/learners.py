@@ -62,6 +62,7 @@ class IndependentLearners:
     """
 
     names = PLAYERS
+    OWN = ("models", "phase_steps", "model_callbacks", "current", "_pending", "_stale")
 
     def __init__(
         self,
@@ -165,9 +166,18 @@ class IndependentLearners:
     def __getattr__(self, name: str) -> Any:
         """What SB3 callbacks read from "the model" (``logger``, ``get_env()``, ``policy``,
         ``train_freq``, ``replay_buffer``, ...): the stepping learner's."""
-        if name.startswith("__") or "models" not in self.__dict__:
+        if name.startswith("__") or name in self.OWN or "current" not in self.__dict__:
             raise AttributeError(name)
         return getattr(self.models[self.current], name)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        """Only the trainer's own attributes: a value set on "the model" would reach no learner."""
+        if name not in self.OWN:
+            raise AttributeError(
+                f"IndependentLearners has no {name!r} of its own: set it on a learner "
+                f"(trainer.models[i].{name}), or give the callback that sets it in model_callbacks"
+            )
+        super().__setattr__(name, value)
 
     # --- saving ----------------------------------------------------------------------------------
     def save(self, folder: str | Path) -> list[Path]:
@@ -176,6 +186,16 @@ class IndependentLearners:
         paths = [folder / f"model_{name}.zip" for name in self.names]
         for path, model in zip(paths, self.models):
             model.save(path)
+        return paths
+
+    def save_replay_buffer(self, path: str | Path) -> list[Path]:
+        """Each learner's replay buffer, ``<path>_player_0.pkl`` and ``<path>_player_1.pkl`` (what
+        SB3's ``CheckpointCallback(save_replay_buffer=True)`` calls)."""
+        path = Path(path)
+        stem = path.name.removesuffix(".pkl")
+        paths = [path.with_name(f"{stem}_{name}.pkl") for name in self.names]
+        for file, model in zip(paths, self.models):
+            model.save_replay_buffer(file)
         return paths
 
     @classmethod

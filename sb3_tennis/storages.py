@@ -55,21 +55,23 @@ def open_storage(
 ) -> optuna.storages.BaseStorage:
     """A journal file (a path), or a database URL checked to be reachable first. A trial of a
     database is stale once it has sent no heartbeat for ``grace_period`` seconds (default
-    ``2 * heartbeat_interval``), which must be longer than the interval: else live trials look dead."""
-    if heartbeat_interval < 1:  # the flags of tune.py and compare_setups.py
-        raise StorageError(f"--heartbeat-interval {heartbeat_interval}: expected seconds >= 1")
-    if grace_period is not None and grace_period <= heartbeat_interval:
-        raise StorageError(
-            f"--grace-period {grace_period}: expected more seconds than --heartbeat-interval "
-            f"({heartbeat_interval}), or a live worker's trial would be failed between two heartbeats"
-        )
+    ``2 * heartbeat_interval``), which must be longer than the interval: else live trials look dead.
+    A journal has no heartbeats (both values are then unused)."""
+    if "://" in spec:  # the messages name the flags of tune.py and compare_setups.py
+        if heartbeat_interval < 1:
+            raise StorageError(f"--heartbeat-interval {heartbeat_interval}: expected seconds >= 1")
+        if grace_period is not None and grace_period <= heartbeat_interval:
+            raise StorageError(
+                f"--grace-period {grace_period}: expected more seconds than --heartbeat-interval "
+                f"({heartbeat_interval}), or a live worker's trial would be failed between two heartbeats"
+            )
     if "://" not in spec:
         path = Path(spec)
         if path.is_dir():
             raise StorageError(f"storage {spec!r} is a directory; give a journal file path or a database URL")
         from optuna.storages.journal import JournalFileBackend, JournalStorage
 
-        path.parent.mkdir(parents=True, exist_ok=True)
+        make_folder(path.parent, spec)
         return JournalStorage(JournalFileBackend(str(path)))
 
     import sqlalchemy
@@ -100,9 +102,7 @@ def open_storage(
     if backend == "sqlite":
         db = url.database or ""
         if db and db != ":memory:":  # its folder made, as a journal file's is
-            if Path(db).parent.exists() and not Path(db).parent.is_dir():
-                raise StorageError(f"storage URL {shown!r}: {str(Path(db).parent)!r} is not a folder")
-            Path(db).parent.mkdir(parents=True, exist_ok=True)
+            make_folder(Path(db).parent, shown)
     else:
         engine_kwargs = {"connect_args": {"connect_timeout": CONNECT_TIMEOUT}, "pool_pre_ping": True}
     try:
@@ -135,6 +135,18 @@ def open_storage(
                 raise StorageError(f"storage {shown!r}: {str(e).splitlines()[0]}") from e
             time.sleep(1.0 + attempt)
     raise AssertionError("unreachable")
+
+
+def make_folder(folder: Path, shown: str) -> None:
+    """The folder of a storage file, made if missing; refused, naming the storage, if it cannot be."""
+    if folder.exists() and not folder.is_dir():
+        raise StorageError(f"storage {shown!r}: {str(folder)!r} is not a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise StorageError(
+            f"storage {shown!r}: cannot make its folder {str(folder)!r} ({e.strerror})"
+        ) from None
 
 
 def heartbeat_enabled(storage: optuna.storages.BaseStorage) -> bool:

@@ -33,8 +33,9 @@ trial at a report; a run whose actions, scores or weights become NaN is pruned t
 
 Storage: by default the Optuna journal file ``studies/journal.log`` (no server; several local
 processes may share it; it has no heartbeats, so a worker starting on it fails and queues again the
-RUNNING trials of this machine's worker processes that are gone; Ctrl-C and SIGTERM requeue the
-trial they cut short). ``sqlite:///FILE``, ``postgresql://...`` or ``mysql://...`` use Optuna's RDB storage
+RUNNING trials of this machine's worker processes that are gone, and those no worker named within
+``UNMARKED_AFTER`` seconds of their start; Ctrl-C and SIGTERM requeue the trial they cut
+short). ``sqlite:///FILE``, ``postgresql://...`` or ``mysql://...`` use Optuna's RDB storage
 with heartbeats: a worker killed mid-trial has its trial marked FAIL once its heartbeat is older
 than ``--grace-period`` and a copy of the trial (same parameters) is queued for the next worker.
 Running the same command on many machines against one database makes them one study; each worker
@@ -894,7 +895,8 @@ def parser() -> argparse.ArgumentParser:
         "--seed",
         type=int,
         default=0,
-        help="the first seed of every trial's runs; with the process id, the sampler's seed",
+        help="the first seed of every trial's runs; with the process id, the sampler's seed (unless "
+        "--sampler-seed)",
     )
     p.add_argument(
         "--sampler-seed",
@@ -956,7 +958,7 @@ def parser() -> argparse.ArgumentParser:
         type=int,
         default=None,
         help="database storages: seconds without a heartbeat before a trial is FAIL and retried "
-        "(default 2 x interval)",
+        "(default 2 x interval; more than the interval)",
     )
     p.add_argument(
         "--max-retry",
@@ -990,7 +992,7 @@ def check_args(args: argparse.Namespace) -> StudySetup:
     for flag in ("grace_period", "max_minutes", "reports_per_seed"):
         value = getattr(args, flag)
         if value is not None and not (value > 0 and math.isfinite(value)):  # NaN included
-            raise TuneError(f"--{flag.replace('_', '-')} {value}: must be > 0")
+            raise TuneError(f"--{flag.replace('_', '-')} {value}: must be a finite number > 0 (or left out)")
     if args.sampler_seed is not None and not 0 <= args.sampler_seed < 2**32:
         raise TuneError(f"--sampler-seed {args.sampler_seed}: expected an integer from 0 to {2**32 - 1}")
     for flag, path in (("--out", args.out), ("--export", args.export)):
@@ -1030,26 +1032,47 @@ def check_args(args: argparse.Namespace) -> StudySetup:
 FOLDER_MARKER = "study.json"  # in a study's folder: the study it holds
 
 
-def storage_identity(spec: str) -> str:
-    """One storage however it is spelled: a journal or SQLite file's absolute path, else the URL
-    without its password."""
+def storage_identity(spec: str, folder: Path) -> str:
+    """One storage however it is spelled, as a study folder records it: a journal or SQLite file by
+    its path relative to the folder (so that a moved project still matches), a database server's
+    URL as backend, user, host, port and database (no driver, password or query)."""
     file = storage_file(spec)
-    return str(file.resolve()) if file is not None else shown_storage(spec)
+    if file is not None:
+        return Path(os.path.relpath(file.resolve(), folder.resolve())).as_posix()
+    import sqlalchemy
+
+    try:
+        url = sqlalchemy.engine.make_url(spec)
+    except (sqlalchemy.exc.ArgumentError, ValueError):
+        return shown_storage(spec)  # refused with its reason when the storage is opened
+    backend = url.get_backend_name()
+    port = url.port or {"postgresql": 5432, "mysql": 3306}.get(backend)
+    return f"{backend}://{url.username or ''}@{url.host or ''}:{port}/{url.database or ''}"
 
 
 def check_outputs(folder: Path, export: Path | None, name: str, storage: str) -> Callable[[], None]:
     """Refuse a study folder that holds another study's trials (another name, or the same name in
     another storage), and an ``--export`` file that is not this study's: they would be overwritten.
     Returns what marks the folder as this study's (``study.json``), called once the study is open."""
-    mine = {"study": name, "storage": storage_identity(storage)}
+    mine = {"study": name, "storage": storage_identity(storage, folder)}
     marker = folder / FOLDER_MARKER
-    if marker.is_file() and (theirs := json.loads(marker.read_text())) != mine:
-        raise TuneError(
-            f"--out {str(folder)!r} holds the trials of study {theirs['study']!r} in {theirs['storage']!r} "
-            f"({marker}); this is study {name!r} in {mine['storage']!r}: give another --out"
-        )
+    if marker.is_file():
+        try:
+            theirs = json.loads(marker.read_bytes())
+            theirs = {key: str(theirs[key]) for key in mine}
+        except (ValueError, KeyError, TypeError):
+            raise TuneError(
+                f"--out {str(folder)!r}: {marker} is not a study folder's marker (JSON naming its study and "
+                "storage): move it away, or give another --out"
+            ) from None
+        if theirs != mine:
+            raise TuneError(
+                f"--out {str(folder)!r} holds the trials of study {theirs['study']!r} in "
+                f"{theirs['storage']!r} ({marker}; storage files relative to the folder); this is study "
+                f"{name!r} in {mine['storage']!r}: give another --out"
+            )
     if export is not None and export.is_file():
-        second = export.read_text().splitlines()[1:2]  # export_entry's header names the study there
+        second = export.read_bytes().decode(errors="replace").splitlines()[1:2]  # the study's name
         if not (second and second[0].startswith(f"# study {name!r},")):
             raise TuneError(
                 f"--export {str(export)!r} exists and is not an export of study {name!r}: "
@@ -1058,8 +1081,10 @@ def check_outputs(folder: Path, export: Path | None, name: str, storage: str) ->
 
     def claim() -> None:
         folder.mkdir(parents=True, exist_ok=True)
-        if not marker.is_file():
-            marker.write_text(json.dumps(mine, indent=1) + "\n")
+        if not marker.is_file():  # whole or not at all: a worker starting beside this one reads it
+            partial = marker.with_name(f".{FOLDER_MARKER}.{os.getpid()}")
+            partial.write_text(json.dumps(mine, indent=1) + "\n")
+            os.replace(partial, marker)
 
     return claim
 

@@ -65,7 +65,7 @@ from rl_zoo3.exp_manager import ExperimentManager
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 
 from sb3_tennis import views
-from sb3_tennis.config import Hyperparams, parse_expression, read_entry, resolve
+from sb3_tennis.config import Hyperparams, packaged, parse_expression, read_entry, resolve
 from sb3_tennis.core import N_COURTS
 from sb3_tennis.train import ENV_IDS, algorithms, make_env, zoo_config_path
 
@@ -294,6 +294,9 @@ def main(argv: list[str] | None = None) -> None:
         if name is not None and opts.env is None:
             sys.exit(f"error: --conf-file {opts.conf_file} names an entry: choose its view with --env, "
                      f"one of {ONE_MODEL}")  # fmt: skip
+        if path is not None and (found := packaged(path)) != path:  # zoo_configs/ from any folder
+            args = _without_option(_without_option(args, "--conf-file"), "-conf")
+            args += ["--conf-file", found if name is None else f"{found}:{name}"]
         default_conf = zoo_config_path(opts.algo)
         if opts.conf_file is None and opts.env in ENV_IDS.values():
             if not default_conf.is_file():

@@ -103,6 +103,8 @@ def test_independent_learners_swap_opponents_only_between_episodes():
     assert whole.read == {(id(m.replay_buffer), 1, True) for m in trainer.models}  # the stepper's
     with pytest.raises(AttributeError, match="no_such_thing"):
         _ = trainer.no_such_thing
+    with pytest.raises(AttributeError, match=r"no 'action_noise' of its own: set it on a learner"):
+        trainer.action_noise = None  # it would reach neither learner
     swaps = 0
     for w in watchers:
         for changed, ended in w.changes:
@@ -125,6 +127,9 @@ def test_a_callback_that_stops_ends_every_phase():
 def test_independent_learners_save_load_and_go_on_with_their_phase(tmp_path):
     trainer, _ = learners(phase_steps=40)
     trainer.learn(60)  # learner 0: 40, learner 1: 20 of its first phase
+    buffers = trainer.save_replay_buffer(tmp_path / "buffer.pkl")  # both, as a CheckpointCallback asks
+    assert [p.name for p in buffers] == ["buffer_player_0.pkl", "buffer_player_1.pkl"]
+    assert all(p.stat().st_size > 1000 for p in buffers)
     assert [int(m.num_timesteps) for m in trainer.models] == [40, 20]
     paths = trainer.save(tmp_path)
     assert [p.name for p in paths] == ["model_player_0.zip", "model_player_1.zip"]

@@ -9,6 +9,7 @@ import dataclasses
 import json
 import math
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -351,8 +352,8 @@ def test_an_entry_study_starts_with_the_entry_as_it_is_once(tmp_path, monkeypatc
             "unknown pruner 'sometimes'; expected one of ['median', 'hyperband', 'none']",
         ),
         (["--n-timesteps", "0"], "--n-timesteps 0: must be > 0"),
-        (["--reports-per-seed", "0"], "--reports-per-seed 0: must be > 0"),
-        (["--max-minutes", "nan"], "--max-minutes nan: must be > 0"),
+        (["--reports-per-seed", "0"], "--reports-per-seed 0: must be a finite number > 0"),
+        (["--max-minutes", "nan"], "--max-minutes nan: must be a finite number > 0 (or left out)"),
         (["--sampler-seed", "-1"], "--sampler-seed -1: expected an integer from 0 to 4294967295"),
         (["--out", "pyproject.toml"], "--out 'pyproject.toml': expected a folder"),
         (["--export", "."], "--export '.': expected a file"),
@@ -925,20 +926,29 @@ def test_a_study_folder_and_an_export_are_never_another_studys(tmp_path, monkeyp
     tuning.open_study(storages.open_storage(tuning.DEFAULT_STORAGE), "s", setup)
     tuning.main(["--study-name", "s", "--n-trials", "0", "--no-progress-bar"])  # its folder: studies/s
     marker = json.loads((tmp_path / "studies" / "s" / "study.json").read_text())
-    assert marker == {"study": "s", "storage": str(tmp_path / "studies" / "journal.log")}
+    assert marker == {"study": "s", "storage": "../journal.log"}  # relative: the project may move
     tuning.open_study(storages.open_storage("other.log"), "s", setup)  # the same name, another storage
     report = ["--study-name", "s", "--storage", "other.log", "--n-trials", "0", "--no-progress-bar"]
     with pytest.raises(
-        SystemExit, match=r"--out 'studies/s' holds the trials of study 's' in '.*/journal.log'"
+        SystemExit, match=r"--out 'studies/s' holds the trials of study 's' in '../journal.log'"
     ):
         tuning.main(report)  # its trial files would overwrite the first study's
     tuning.main([*report, "--out", "o"])
-    assert json.loads((tmp_path / "o" / "study.json").read_text())["storage"] == str(tmp_path / "other.log")
+    assert json.loads((tmp_path / "o" / "study.json").read_text())["storage"] == "../other.log"
+    shutil.copytree(tmp_path, tmp_path.parent / "moved")  # the project, elsewhere: the same study
+    monkeypatch.chdir(tmp_path.parent / "moved")
+    tuning.main(["--study-name", "s", "--n-trials", "0", "--no-progress-bar"])
+    (tmp_path / "o" / "study.json").write_text("")  # damaged: refused, naming it
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit, match=r"--out 'o': o/study.json is not a study folder's marker"):
+        tuning.main([*report, "--out", "o"])
+    same = ["postgresql+psycopg2://u:pw@h/db?connect_timeout=3", "postgresql://u@h:5432/db"]
+    assert len({tuning.storage_identity(spec, tmp_path) for spec in same}) == 1
     mine = tmp_path / "mine.yml"  # an earlier export of this study: replaced by the next
     mine.write_text(
         "# TD3 on the shared view (local observations), tuned by tune.py:\n# study 's', trial 0 of 1\n"
     )
-    tuning.check_outputs(tmp_path / "o", mine, "s", "other.log")
+    tuning.check_outputs(tmp_path / "o3", mine, "s", "other.log")
     with pytest.raises(
         tuning.TuneError, match="--export '.*mine.yml' exists and is not an export of study 't'"
     ):
@@ -957,8 +967,19 @@ def test_a_sqlite_url_with_a_query_is_its_file():
     assert storages.storage_file("j.log") == Path("j.log")
 
 
+def test_a_storage_folder_is_made_or_refused_by_name_and_a_journal_ignores_heartbeats(tmp_path):
+    storages.open_storage(str(tmp_path / "new" / "j.log"), 30, 20)  # no heartbeats: any grace period
+    assert (tmp_path / "new").is_dir()
+    storages.open_storage(f"sqlite:///{tmp_path}/sub/x.db")
+    assert (tmp_path / "sub" / "x.db").is_file()
+    with pytest.raises(storages.StorageError, match=r"storage '/proc/nope/j.log': cannot make its folder"):
+        storages.open_storage("/proc/nope/j.log")
+
+
 @pytest.mark.slow
 def test_a_sampler_seed_repeats_the_study(tmp_path, monkeypatch):
+    pids = iter([101, 202])  # two processes: without --sampler-seed, two samplers apart
+    monkeypatch.setattr(tuning, "sampler_seed", lambda seed: seed + next(pids))
     params = []
     for folder in ("a", "b"):
         (tmp_path / folder).mkdir()

@@ -316,3 +316,15 @@ def test_the_docs_zoo_config_paths_work_from_any_folder(tmp_path, monkeypatch):
     assert local == ("seed-report", {"batch_size": 64})  # a file in the working directory comes first
     with pytest.raises(ValueError, match="'zoo_configs/nope.yml' does not exist"):
         read_entry("zoo_configs/nope.yml:x")
+
+
+def test_rl_zoo3_gets_the_installed_zoo_configs_from_any_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # no zoo_configs/ here
+    seen = []
+    monkeypatch.setattr(rl_zoo3.train, "train", lambda: seen.append(list(sys.argv)))
+    env = ["--algo", "ddpg", "--env", ENV_IDS["shared"]]
+    zoo.main(["train", *env, "--conf-file", "zoo_configs/ddpg.yml:course"])
+    zoo.main(["train", *env, "-conf", "zoo_configs/ddpg.yml"])
+    conf = [argv[argv.index("--conf-file") + 1] for argv in seen]
+    assert conf == [f"{zoo_config_path('ddpg')}:course", str(zoo_config_path("ddpg"))]
+    assert all(argv.count("--conf-file") == 1 and "-conf" not in argv for argv in seen)
