@@ -213,29 +213,31 @@ def _seeds(args: argparse.Namespace) -> list[int]:
 
 def _caps(args: argparse.Namespace) -> tuple[Caps, int]:
     """The caps of the flags, checked before anything is written."""
+    flags = {
+        "--cap-timesteps": args.cap_timesteps,
+        "--cap-episodes": args.cap_episodes,
+        "--cap-minutes": args.cap_minutes,
+        "--after-solve": args.after_solve,
+    }
     if args.smoke:
-        given = {
-            "--cap-timesteps": args.cap_timesteps != DEFAULT_CAP,
-            "--cap-episodes": args.cap_episodes != SEED_REPORT_EPISODES,
-            "--cap-minutes": args.cap_minutes is not None,
-            "--after-solve": args.after_solve != DEFAULT_AFTER_SOLVE,
-        }
-        flags = [flag for flag, set_ in given.items() if set_]
-        if flags:
-            raise ValueError(f"--smoke runs {SMOKE_CAP} timesteps and stops: leave out {', '.join(flags)}")
+        given = [flag for flag, value in flags.items() if value is not None]
+        if given:
+            raise ValueError(f"--smoke runs {SMOKE_CAP} timesteps and stops: leave out {', '.join(given)}")
         return Caps(SMOKE_CAP), 0
+    timesteps = DEFAULT_CAP if args.cap_timesteps is None else args.cap_timesteps
+    episodes = SEED_REPORT_EPISODES if args.cap_episodes is None else args.cap_episodes
+    after_solve = DEFAULT_AFTER_SOLVE if args.after_solve is None else args.after_solve
     for flag, value, low in (
-        ("--cap-timesteps", args.cap_timesteps, 1),
-        ("--cap-episodes", args.cap_episodes, 0),
-        ("--after-solve", args.after_solve, 0),
+        ("--cap-timesteps", timesteps, 1),
+        ("--cap-episodes", episodes, 0),
+        ("--after-solve", after_solve, 0),
     ):
         if value < low:
             raise ValueError(f"{flag} {value:g}: expected a number >= {low}")
-    if args.cap_minutes is not None and not args.cap_minutes > 0:
-        raise ValueError(f"--cap-minutes {args.cap_minutes:g}: expected minutes > 0")
     minutes = args.cap_minutes
-    caps = Caps(int(args.cap_timesteps), args.cap_episodes or None, None if minutes is None else 60 * minutes)
-    return caps, args.after_solve
+    if minutes is not None and not minutes > 0:
+        raise ValueError(f"--cap-minutes {minutes:g}: expected minutes > 0")
+    return Caps(int(timesteps), episodes or None, None if minutes is None else 60 * minutes), after_solve
 
 
 def run_study(args: argparse.Namespace, out: Path) -> None:
@@ -297,11 +299,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--only", nargs="+", metavar="NAME", help="these setups of the matrix only")
     parser.add_argument("--run", metavar="NAME", help="exactly one run: this setup, with --seed")
     parser.add_argument("--seed", type=int, help="the seed of --run")
-    parser.add_argument("--cap-timesteps", type=float, default=DEFAULT_CAP, help="SB3 timesteps per run")
+    parser.add_argument(
+        "--cap-timesteps", type=float, default=None, help=f"SB3 timesteps per run (default {DEFAULT_CAP:,})"
+    )
     parser.add_argument(
         "--cap-episodes",
         type=int,
-        default=SEED_REPORT_EPISODES,
+        default=None,
         help=f"episodes per unsolved run (default {SEED_REPORT_EPISODES}, the seed report's; 0: none)",
     )
     parser.add_argument(
@@ -310,7 +314,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--after-solve",
         type=int,
-        default=DEFAULT_AFTER_SOLVE,
+        default=None,
         metavar="EPISODES",
         help=f"episodes a solved run trains on, to see a collapse (default {DEFAULT_AFTER_SOLVE}; 0: stop)",
     )

@@ -222,10 +222,12 @@ class ActionNoiseCallback(BaseCallback):
         name = type(self).__name__
         check_arguments(name, sigma=(sigma, NONNEGATIVE), theta=(theta, NONNEGATIVE), dt=(dt, POSITIVE))
         pull, step = ("theta", theta) if noise_type == "course-ou" else ("theta * dt", theta * dt)
-        if noise_type != "normal" and step >= 2:  # course-ou has no dt
+        if noise_type != "normal" and not 0 < step < 2:  # course-ou has no dt
+            why = (
+                "multiplies the noise by 1 - " + pull if step else "adds to the noise and never pulls it back"
+            )
             raise ValueError(
-                f"{name}: {pull} = {step:g}: expected < 2 "
-                f"(each step multiplies the noise by 1 - {pull}, so it would diverge)"
+                f"{name}: {pull} = {step:g}: expected > 0 and < 2 (each step {why}, so it would diverge)"
             )
         if decay_steps is not None:
             check_arguments(name, final_sigma=(final_sigma, NONNEGATIVE), decay_steps=(decay_steps, COUNT))

@@ -180,12 +180,21 @@ class IndependentLearners:
         super().__setattr__(name, value)
 
     # --- saving ----------------------------------------------------------------------------------
-    def save(self, folder: str | Path) -> list[Path]:
-        """``model_player_0.zip`` and ``model_player_1.zip`` in ``folder``."""
-        folder = Path(folder)
-        paths = [folder / f"model_{name}.zip" for name in self.names]
-        for path, model in zip(paths, self.models):
-            model.save(path)
+    @classmethod
+    def paths(cls, path: str | Path) -> list[Path]:
+        """Where the learners are saved: ``model_player_0.zip`` and ``model_player_1.zip`` in the
+        folder ``path``, or ``<stem>_player_0.zip`` and ``<stem>_player_1.zip`` beside it where
+        ``path`` names a ``.zip`` file (what SB3's ``CheckpointCallback`` gives ``save``)."""
+        path = Path(path)
+        if path.suffix == ".zip":
+            return [path.with_name(f"{path.stem}_{name}.zip") for name in cls.names]
+        return [path / f"model_{name}.zip" for name in cls.names]
+
+    def save(self, path: str | Path) -> list[Path]:
+        """Both learners, at :meth:`paths`."""
+        paths = self.paths(path)
+        for file, model in zip(paths, self.models):
+            model.save(file)
         return paths
 
     def save_replay_buffer(self, path: str | Path) -> list[Path]:
@@ -200,12 +209,9 @@ class IndependentLearners:
 
     @classmethod
     def load(
-        cls, folder: str | Path, algo_class: type[BaseAlgorithm], envs: Sequence[Any], **kwargs: Any
+        cls, path: str | Path, algo_class: type[BaseAlgorithm], envs: Sequence[Any], **kwargs: Any
     ) -> IndependentLearners:
-        """The learners :meth:`save` wrote in ``folder``, on ``envs`` (one per learner); ``kwargs``
-        as for the constructor."""
-        models = [
-            algo_class.load(Path(folder) / f"model_{name}.zip", env=env, device="cpu")
-            for name, env in zip(cls.names, envs)
-        ]
+        """The learners :meth:`save` wrote at ``path`` (a folder or a ``.zip`` name), on ``envs``
+        (one per learner); ``kwargs`` as for the constructor."""
+        models = [algo_class.load(file, env=env, device="cpu") for file, env in zip(cls.paths(path), envs)]
         return cls(models, **kwargs)

@@ -441,6 +441,7 @@ def test_the_ranking_leaves_out_unfinished_runs_and_names_them(tmp_path, monkeyp
         (["--report", "--storage", "missing.log"], "storage 'missing.log' does not exist"),
         (["--smoke", "--cap-minutes", "5", "--after-solve", "9"], "leave out --cap-minutes, --after-solve$"),
         (["--smoke", "--cap-episodes", "-1"], "--smoke runs 400 timesteps and stops: leave out --cap-ep"),
+        (["--smoke", "--cap-episodes", "2450"], "leave out --cap-episodes$"),  # the default, given: refused
         (["--list", "--smoke"], "--smoke's tiny nets have none"),
     ],
 )

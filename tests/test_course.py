@@ -79,14 +79,16 @@ def test_noise_callback_installs_course_ou_per_row_and_decays_its_sigma():
     assert np.allclose(noises[0]._sigma, 0.05)
 
 
-def test_a_noise_pull_that_would_diverge_is_refused():
+def test_a_noise_pull_that_would_diverge_or_never_pull_is_refused():
     for noise_type, kwargs, message in [
         (
             "course-ou",
             {"theta": 2.5},
-            r"theta = 2.5: expected < 2 \(each step multiplies the noise by 1 - th",
+            r"theta = 2.5: expected > 0 and < 2 \(each step multiplies the noise by 1 - th",
         ),
-        ("ornstein-uhlenbeck", {"theta": 0.5, "dt": 4}, r"theta \* dt = 2: expected < 2"),
+        ("ornstein-uhlenbeck", {"theta": 0.5, "dt": 4}, r"theta \* dt = 2: expected > 0 and < 2"),
+        ("course-ou", {"theta": 0}, r"theta = 0: .*\(each step adds to the noise and never pulls it back"),
+        ("ornstein-uhlenbeck", {"theta": 0}, r"theta \* dt = 0: expected > 0 and < 2"),
     ]:
         with pytest.raises(ValueError, match=message):
             ActionNoiseCallback(noise_type, **kwargs)

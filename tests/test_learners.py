@@ -139,3 +139,19 @@ def test_independent_learners_save_load_and_go_on_with_their_phase(tmp_path):
     assert again.num_timesteps == 60
     again.learn(20)  # the rest of learner 1's phase
     assert [int(m.num_timesteps) for m in again.models] == [40, 40]
+
+
+def test_a_checkpoint_callback_saves_both_learners_beside_its_zip_name(tmp_path):
+    from stable_baselines3.common.callbacks import CheckpointCallback
+
+    trainer, _ = learners(phase_steps=20)
+    trainer.learn(
+        40, callback=[CheckpointCallback(save_freq=20, save_path=str(tmp_path), name_prefix="ckpt")]
+    )
+    saved = sorted(p.name for p in tmp_path.iterdir())
+    assert "ckpt_40_steps_player_0.zip" in saved and "ckpt_40_steps_player_1.zip" in saved
+    assert all(p.is_file() for p in tmp_path.iterdir())  # files, not a folder named *.zip
+    view = views.get("independent")
+    envs = [view.build("local", {}, seed=i, n_envs=2, model=i) for i in (0, 1)]
+    again = IndependentLearners.load(tmp_path / "ckpt_40_steps.zip", DDPG, envs, phase_steps=20)
+    assert [int(m.num_timesteps) for m in again.models] == [20, 20]
