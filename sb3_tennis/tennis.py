@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Mapping
 from typing import Any
 
@@ -106,8 +105,9 @@ class TennisParallelEnv(ParallelEnv):
       no friction, an impulse with both masses (0.75 vs 4), and no bounce (the normal velocity is
       cancelled) below a relative normal speed of 2, PhysX's bounce threshold. The ball is pushed
       out of the racket along that normal. Rackets rest on the floor on their lowest corner and
-      stop at the walls on their outermost corner; they do not collide with the net, which the
-      net limit keeps them from (within a physics step a racket can reach x = -0.4 / +0.4).
+      stop at the walls on their outermost corner; they do not collide with the net: the net limit
+      stops their centres at x = -0.4 / +0.4, where a racket's box overlaps the net and reaches
+      about 0.4 into the other half (the spec's racket-net contact is that limit alone).
     - On a physics step where the ball both leaves the "over" plane and touches the floor, a wall
       or the net, the crossing reward is counted first, then the penalty.
 
@@ -139,6 +139,10 @@ class TennisParallelEnv(ParallelEnv):
         self.core = TennisCourts(1, max_cycles, observe_ball_velocity)
         self._actions = np.zeros((1, 2, 2), np.float64)  # the core clamps them
         self._renderer = None
+        # one object per agent, returned on every call, as PettingZoo wants
+        self.observation_spaces = {a: spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32) for a in AGENTS}
+        self.action_spaces = {a: spaces.Box(-1.0, 1.0, (2,), np.float32) for a in AGENTS}
+        self.state_space = spaces.Box(-np.inf, np.inf, (12,), np.float32)  # state()
 
     @property
     def max_cycles(self) -> int:
@@ -148,15 +152,13 @@ class TennisParallelEnv(ParallelEnv):
     def max_cycles(self, value: int) -> None:
         self.core.max_cycles = check_max_cycles(value)
 
-    @functools.cache  # noqa: B019 - PettingZoo wants the same object each call
     def observation_space(self, agent: str) -> spaces.Box:
         self._check_agent(agent)
-        return spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32)
+        return self.observation_spaces[agent]
 
-    @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Box:
         self._check_agent(agent)
-        return spaces.Box(-1.0, 1.0, (2,), np.float32)
+        return self.action_spaces[agent]
 
     def _check_agent(self, agent: str) -> None:
         if agent not in AGENTS:

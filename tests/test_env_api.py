@@ -51,6 +51,23 @@ def test_spaces_and_agents():
         assert np.all(act_space.low == -1) and np.all(act_space.high == 1)
     with pytest.raises(ValueError, match="player_7"):
         env.observation_space("player_7")
+    assert env.observation_space("player_1") is env.observation_space("player_1")  # one object each
+    assert env.action_space("player_0") is env.action_spaces["player_0"]
+    env.reset(seed=0)
+    assert env.state().shape == env.state_space.shape and env.state() in env.state_space
+    assert tennis_v0.env().state_space == env.state_space  # the AEC env's too
+
+
+def test_an_env_that_is_let_go_is_freed():
+    import gc
+    import weakref
+
+    env = tennis_v0.parallel_env()
+    env.observation_space("player_0"), env.action_space("player_1")
+    ref = weakref.ref(env)
+    del env
+    gc.collect()
+    assert ref() is None  # no cache holds it
 
 
 def rollout(env, seed, steps, action_seed=1):

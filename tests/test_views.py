@@ -214,3 +214,27 @@ def test_docstrings_follow_the_gymnasium_template(env_class):
     arguments = doc[doc.index("## Arguments") : doc.index("## Version History")]
     for name in inspect.signature(env_class.__init__).parameters:
         assert name == "self" or f"{name}=" in arguments, name
+
+
+def test_the_views_clamp_huge_finite_actions_as_the_court_does():
+    """A finite action beyond float32's range is clamped to 1, not cast to inf and refused."""
+    huge, one = TennisSharedVecEnv(), TennisSharedVecEnv()
+    huge.seed(3), one.seed(3)
+    huge.reset(), one.reset()
+    for _ in range(20):
+        a, b = (
+            huge.step(np.array([[1e39, 0.0], [0.0, -1e300]])),
+            one.step(np.array([[1.0, 0.0], [0.0, -1.0]])),
+        )
+        assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    rackets = [TennisSelfPlayEnv(opponent=lambda obs, v=v: np.array([v, 0.0])) for v in (1e39, 1.0)]
+    traces = []
+    for env in rackets:
+        env.reset(seed=5)
+        trace, done = [], False
+        while not done:
+            obs, reward, terminated, truncated, _ = env.step(np.array([1e39, 0.0]))
+            trace.append((obs.tolist(), reward))
+            done = terminated or truncated
+        traces.append(trace)
+    assert traces[0] == traces[1] and len(traces[0]) > 1

@@ -223,7 +223,7 @@ class TennisSelfPlayEnv(CourtEnv):
     def _opponent_action(self, obs: np.ndarray) -> np.ndarray:
         if self.opponent is None:
             return self.np_random.uniform(-1.0, 1.0, 2)
-        return np.asarray(self.opponent(obs), dtype=np.float32).reshape(2)
+        return np.asarray(self.opponent(obs), dtype=np.float64).reshape(2)  # the core clamps
 
     def step(self, action: np.ndarray):
         if self._obs is None:

@@ -70,7 +70,7 @@ class TennisSharedVecEnv(VecEnv):
         return self._rows(obs)
 
     def step_async(self, actions: np.ndarray) -> None:
-        actions = np.asarray(actions, dtype=np.float32)
+        actions = np.asarray(actions, dtype=np.float64)  # the core clamps, then casts
         if actions.shape != (self.num_envs, 2):
             raise ValueError(f"actions have shape {actions.shape}, expected ({self.num_envs}, 2)")
         self._actions = actions.reshape(self.n_courts, 2, 2)
