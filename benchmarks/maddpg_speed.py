@@ -1,6 +1,6 @@
 """One MADDPG gradient step for both agents against one SB3 TD3 gradient step, side by side.
 
-    python benchmarks/maddpg_speed.py [--batch-size 256] [--net 256 256] [--steps 300]
+    python benchmarks/maddpg_speed.py [--batch-size 256] [--net 256 256] [--steps 100]
 
 Both train on the joint view's replay buffer (filled with random play) with the same batch size and
 layer sizes, one torch thread. Each round times ``train(gradient_steps)`` of every contender in

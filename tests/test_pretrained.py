@@ -180,3 +180,20 @@ def test_shipped_policy_still_plays(name):
     assert {"view", "algo", "obs", "seed", "entry", "solved_at"} <= info.keys()
     scores = evaluate.evaluate(load_court_policy(f"{pretrained.PREFIX}{name}"), EPISODES, SEED)
     assert np.mean(scores) >= 0.5, f"{name}: mean score {np.mean(scores):.3f} over {EPISODES} episodes"
+
+
+@pytest.mark.parametrize(
+    "name, entry", [("selfplay-ddpg", "ddpg:selfplay-8envs"), ("maddpg", "maddpg:8envs")]
+)
+def test_the_documented_entry_of_a_shipped_policy_is_the_one_it_was_trained_with(name, entry):
+    """docs/pretrained.md's "trained by" command: its named entry holds the recorded hyperparameters
+    (less the benchmark's episode cap)."""
+    from sb3_tennis.config import read_entry
+    from sb3_tennis.train import zoo_config_path
+
+    recorded = dict(pretrained.info(name)["hyperparams"])
+    recorded["callback"] = [
+        c for c in recorded["callback"] if "benchmarks.compare_setups.StopAtEpisode" not in c
+    ]
+    file, key = entry.split(":")
+    assert read_entry(zoo_config_path(file), key)[1] == recorded

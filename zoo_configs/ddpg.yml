@@ -128,6 +128,27 @@ course:
   callback:
     - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: course-ou, sigma: 0.1, theta: 0.15}
 
+# The self-play view's earlier entry (8 courts, 4 gradient steps per step of 8 courts, SB3's
+# networks, Gaussian OU noise), which solved at a median of 2,567 episodes over seeds 0-4
+# (docs/benchmark.md, "Self-play DDPG until solved") and trained the shipped selfplay-ddpg policy.
+# Train it with: python -m sb3_tennis.train --view selfplay --config zoo_configs/ddpg.yml:selfplay-8envs
+selfplay-8envs:
+  n_timesteps: !!float 2e6
+  n_envs: 8
+  gradient_steps: 4
+  policy: MlpPolicy
+  learning_rate: !!float 1e-3
+  buffer_size: 200000
+  batch_size: 256
+  tau: 0.01
+  gamma: 0.99
+  train_freq: 1
+  learning_starts: 1000
+  policy_kwargs: "dict(net_arch=[128, 128])"
+  callback:
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: ornstein-uhlenbeck, sigma: 0.2, theta: 0.15, dt: 1.0}
+    - sb3_tennis.wrappers.selfplay.SelfPlayCallback: {every: 10000}
+
 # The shared view's earlier entry (8 courts, 4 gradient steps per step of 8 courts, SB3's networks),
 # which docs/benchmark.md's comparison measured as shared-ddpg and full-obs-ddpg; the levers of that
 # table vary it.
