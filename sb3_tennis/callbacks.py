@@ -224,11 +224,11 @@ class ActionNoiseCallback(BaseCallback):
         pull, step = ("theta", theta) if noise_type == "course-ou" else ("theta * dt", theta * dt)
         if noise_type != "normal" and not 0 < step < 2:  # course-ou has no dt
             why = (
-                "multiplies the noise by 1 - " + pull if step else "adds to the noise and never pulls it back"
+                f"multiplies the noise by 1 - {pull}, so it would diverge"
+                if step
+                else "adds to the noise and never pulls it back, so its spread would grow without bound"
             )
-            raise ValueError(
-                f"{name}: {pull} = {step:g}: expected > 0 and < 2 (each step {why}, so it would diverge)"
-            )
+            raise ValueError(f"{name}: {pull} = {step:g}: expected > 0 and < 2 (each step {why})")
         if decay_steps is not None:
             check_arguments(name, final_sigma=(final_sigma, NONNEGATIVE), decay_steps=(decay_steps, COUNT))
         self.noise_type, self.sigma, self.theta, self.dt = noise_type, sigma, theta, dt

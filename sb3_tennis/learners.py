@@ -184,9 +184,10 @@ class IndependentLearners:
     def paths(cls, path: str | Path) -> list[Path]:
         """Where the learners are saved: ``model_player_0.zip`` and ``model_player_1.zip`` in the
         folder ``path``, or ``<stem>_player_0.zip`` and ``<stem>_player_1.zip`` beside it where
-        ``path`` names a ``.zip`` file (what SB3's ``CheckpointCallback`` gives ``save``)."""
+        ``path`` names a ``.zip`` file (what SB3's ``CheckpointCallback`` gives ``save``) that is not
+        a folder."""
         path = Path(path)
-        if path.suffix == ".zip":
+        if path.suffix.lower() == ".zip" and not path.is_dir():
             return [path.with_name(f"{path.stem}_{name}.zip") for name in cls.names]
         return [path / f"model_{name}.zip" for name in cls.names]
 

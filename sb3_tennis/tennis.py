@@ -106,8 +106,9 @@ class TennisParallelEnv(ParallelEnv):
       cancelled) below a relative normal speed of 2, PhysX's bounce threshold. The ball is pushed
       out of the racket along that normal. Rackets rest on the floor on their lowest corner and
       stop at the walls on their outermost corner; they do not collide with the net: the net limit
-      stops their centres at x = -0.4 / +0.4, where a racket's box overlaps the net and reaches
-      about 0.4 into the other half (the spec's racket-net contact is that limit alone).
+      puts a racket past x = -1 / +1 back there before each physics step, so within a step its
+      position reaches -0.4 / +0.4 at most, where its box overlaps the net and reaches about 0.4
+      into the other half (the spec's racket-net contact is that limit alone).
     - On a physics step where the ball both leaves the "over" plane and touches the floor, a wall
       or the net, the crossing reward is counted first, then the penalty.
 

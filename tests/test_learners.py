@@ -155,3 +155,13 @@ def test_a_checkpoint_callback_saves_both_learners_beside_its_zip_name(tmp_path)
     envs = [view.build("local", {}, seed=i, n_envs=2, model=i) for i in (0, 1)]
     again = IndependentLearners.load(tmp_path / "ckpt_40_steps.zip", DDPG, envs, phase_steps=20)
     assert [int(m.num_timesteps) for m in again.models] == [20, 20]
+
+
+def test_a_folder_named_like_a_zip_is_still_a_folder(tmp_path):
+    folder = tmp_path / "old_checkpoint.zip"
+    folder.mkdir()
+    assert IndependentLearners.paths(folder) == [folder / "model_player_0.zip", folder / "model_player_1.zip"]
+    assert IndependentLearners.paths(tmp_path / "C.ZIP") == [
+        tmp_path / "C_player_0.zip",
+        tmp_path / "C_player_1.zip",
+    ]

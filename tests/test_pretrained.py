@@ -182,18 +182,25 @@ def test_shipped_policy_still_plays(name):
     assert np.mean(scores) >= 0.5, f"{name}: mean score {np.mean(scores):.3f} over {EPISODES} episodes"
 
 
-@pytest.mark.parametrize(
-    "name, entry", [("selfplay-ddpg", "ddpg:selfplay-8envs"), ("maddpg", "maddpg:8envs")]
-)
-def test_the_documented_entry_of_a_shipped_policy_is_the_one_it_was_trained_with(name, entry):
-    """docs/pretrained.md's "trained by" command: its named entry holds the recorded hyperparameters
-    (less the benchmark's episode cap)."""
+@pytest.mark.parametrize("name", ["selfplay-ddpg", "maddpg"])
+def test_the_documented_command_of_a_shipped_policy_trains_what_it_was_trained_with(name):
+    """docs/pretrained.md's "trained by" command: its entry holds the recorded hyperparameters, less
+    the benchmark's StopAtEpisode, whose episode the command's --max-episodes gives (with --no-stop)."""
+    from pathlib import Path
+
     from sb3_tennis.config import read_entry
     from sb3_tennis.train import zoo_config_path
 
-    recorded = dict(pretrained.info(name)["hyperparams"])
-    recorded["callback"] = [
-        c for c in recorded["callback"] if "benchmarks.compare_setups.StopAtEpisode" not in c
-    ]
-    file, key = entry.split(":")
-    assert read_entry(zoo_config_path(file), key)[1] == recorded
+    page = (Path(__file__).parents[1] / "docs" / "pretrained.md").read_text()
+    (row,) = [line for line in page.splitlines() if line.startswith(f"| `{name}` |")]
+    command = row.split("`")[3].split()
+    file, key = command[command.index("--config") + 1].removeprefix("zoo_configs/").split(":")
+    info = pretrained.info(name)
+    assert int(command[command.index("--seed") + 1]) == info["seed"] and "--no-stop" in command
+    recorded = dict(info["hyperparams"])
+    stops = [c for c in recorded["callback"] if "benchmarks.compare_setups.StopAtEpisode" in c]
+    recorded["callback"] = [c for c in recorded["callback"] if c not in stops]
+    assert read_entry(zoo_config_path(file.removesuffix(".yml")), key)[1] == recorded
+    episodes = int(command[command.index("--max-episodes") + 1])
+    assert [c["benchmarks.compare_setups.StopAtEpisode"]["episode"] for c in stops] == [episodes]
+    assert info["training_episodes"] == episodes

@@ -23,7 +23,8 @@ ZOO_DIR = zoo_config_path("ddpg").parent
 BUILTIN_ALGOS = set(rl_zoo3.utils.ALGOS)  # rl_zoo3's own, before any registration
 VIEW_OF = {env_id: view for view, env_id in ENV_IDS.items()}
 GYM_VIEWS = (ENV_IDS["joint"], ENV_IDS["selfplay"])  # registered by sb3_tennis: plain rl_zoo3 runs them
-NAMED_ENTRY_ENV = ENV_IDS["joint"]  # where an entry keyed by name (seed-report, ...) is run
+NAMED_ENTRY_ENV = ENV_IDS["joint"]  # where an entry keyed by name (seed-report, ...) is run, unless
+# it sets courts (the shared view) or adds snapshots of itself to a pool (the self-play view)
 # Updates start late: an entry's UpdatesPerEpisodeCallback gives up to 32 gradient steps per step
 OVERRIDES = {"learning_starts": 250, "batch_size": 32, "buffer_size": 2000}
 PARAMS = ["-params", *(f"{k}:{v}" for k, v in OVERRIDES.items())]
@@ -51,10 +52,14 @@ def slow_to_train(algo, name):
 
 
 def env_of(algo, name):
-    """An entry keyed by name runs on the joint view, or on the shared view if it sets courts."""
+    """An entry keyed by name runs on the joint view, on the shared view if it sets courts, or on the
+    self-play view if it has a SelfPlayCallback."""
     if name in VIEW_OF:
         return name
-    return ENV_IDS["shared"] if "n_courts" in entry_of(algo, name).get("env_kwargs", {}) else NAMED_ENTRY_ENV
+    entry = entry_of(algo, name)
+    if any(key.endswith(".SelfPlayCallback") for c in entry.get("callback", []) for key in c):
+        return ENV_IDS["selfplay"]
+    return ENV_IDS["shared"] if "n_courts" in entry.get("env_kwargs", {}) else NAMED_ENTRY_ENV
 
 
 def conf_of(algo, name):
