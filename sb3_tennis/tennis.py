@@ -143,7 +143,7 @@ class TennisParallelEnv(ParallelEnv):
         # one object per agent, returned on every call, as PettingZoo wants
         self.observation_spaces = {a: spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32) for a in AGENTS}
         self.action_spaces = {a: spaces.Box(-1.0, 1.0, (2,), np.float32) for a in AGENTS}
-        self.state_space = spaces.Box(-np.inf, np.inf, (12,), np.float32)  # state()
+        self.state_space = spaces.Box(-np.inf, np.inf, self.core.bodies.shape[1:], np.float32)  # state()
 
     @property
     def max_cycles(self) -> int:
