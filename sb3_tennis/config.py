@@ -20,6 +20,7 @@ import importlib
 import importlib.util
 import inspect
 import math
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +35,14 @@ ZOO_KEYS = (
     "replay_buffer_class", "replay_buffer_kwargs",
 )  # fmt: skip
 UNSUPPORTED_KEYS = ("frame_stack", "normalize", "vec_env_wrapper", "monitor_kwargs")
+COMMAND_KEYS = {  # constructor arguments that the training command sets: an entry may not
+    "env": "the view (--view)",
+    "seed": "the run's seed (--seed)",
+    "device": "the training command (cpu)",
+    "verbose": "the training command",
+    "tensorboard_log": "the run folder (its tb/)",
+    "action_noise": "noise_type and noise_std, or an ActionNoiseCallback",
+}
 ACTIVATIONS = ("ReLU", "Tanh", "ELU", "LeakyReLU", "SiLU", "GELU", "Sigmoid", "Identity")
 
 
@@ -81,30 +90,57 @@ TRUSTED_PACKAGES = ("sb3_tennis", "stable_baselines3", "sb3_contrib", "rl_zoo3",
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 
 
-def _trusted(module: str) -> bool:
-    """Whether ``module`` lies in a trusted package, looked up without importing anything: the
-    project's ``benchmarks`` package counts only where it is this checkout's own."""
-    top = module.partition(".")[0]
-    if top in TRUSTED_PACKAGES:
-        return True
-    if top != "benchmarks":
-        return False
+def _places(top: str) -> list[Path]:
+    """The folders the package ``top`` is (or would be) imported from; nothing is imported."""
+    if top in sys.modules:
+        return [Path(p).resolve() for p in getattr(sys.modules[top], "__path__", [])]
     try:
         spec = importlib.util.find_spec(top)
     except (ImportError, ValueError):
-        return False
-    places = list(spec.submodule_search_locations or []) if spec is not None else []
-    return bool(places) and all(Path(p).resolve() == PROJECT_ROOT / "benchmarks" for p in places)
+        return []
+    return [Path(p).resolve() for p in (spec.submodule_search_locations or [])] if spec else []
+
+
+def _installed_places(top: str) -> list[Path]:
+    """:func:`_places` with the working folder and the script's folder left out of the search: where
+    the package is installed, not a folder of the same name that happens to lie beside the command."""
+    script = Path(sys.argv[0]).resolve().parent if sys.argv and Path(sys.argv[0]).is_file() else None
+    implicit = {Path.cwd().resolve(), script}
+    saved = sys.path[:]
+    sys.path[:] = [p for p in saved if p and Path(p).resolve() not in implicit]
+    try:
+        return _places(top)
+    finally:
+        sys.path[:] = saved
+
+
+def _distrust(module: str) -> str | None:
+    """Why ``module`` may not be imported by a config (None: it lies in a trusted package), looked up
+    without importing anything: a trusted name counts only where it is imported already or is the
+    installed package (not a same-named folder beside the command), ``benchmarks`` only where it is
+    this checkout's own."""
+    top = module.partition(".")[0]
+    if top not in (*TRUSTED_PACKAGES, "benchmarks"):
+        return f"is not in a package a config may import from: {', '.join(TRUSTED_PACKAGES)}"
+    if top in sys.modules and top != "benchmarks":
+        return None
+    places = _places(top)
+    expected = [PROJECT_ROOT / "benchmarks"] if top == "benchmarks" else _installed_places(top)
+    if places and places == expected:
+        return None
+    found = ", ".join(map(str, places)) or "nowhere"
+    return f"would import {top!r} from {found}, not from the installed package's {expected or 'nowhere'}"
 
 
 def import_by_name(name: str) -> Any:
     """``"package.module.Name"`` -> the object (how rl_zoo3 names wrappers and callbacks). Only a
     module of :data:`TRUSTED_PACKAGES` is imported: importing any other would run its code."""
     module, _, attr = name.rpartition(".")
-    if not _trusted(module):
+    reason = _distrust(module)
+    if reason is not None:
         raise ValueError(
-            f"{name!r} is not in a package a config may import from: {', '.join(TRUSTED_PACKAGES)}; "
-            "pass a class of your own in Python (model.learn(callback=...)), not by its name"
+            f"{name!r} {reason}; pass a class of your own in Python (model.learn(callback=...)), "
+            "not by its name"
         )
     try:
         return getattr(importlib.import_module(module), attr)
@@ -278,7 +314,7 @@ def accepted_keys(algo_class: type) -> list[str]:
             params |= {p for p in inspect.signature(cls.__init__).parameters if p not in ("self", "env")}
             if not any(p.kind == p.VAR_KEYWORD for p in inspect.signature(cls.__init__).parameters.values()):
                 break
-    params = {p for p in params if not p.startswith("_")} - {"kwargs", "policy"}
+    params = {p for p in params if not p.startswith("_")} - {"kwargs", "policy"} - set(COMMAND_KEYS)
     return sorted(set(ZOO_KEYS) | params)
 
 
@@ -303,8 +339,11 @@ def read_entry(spec: str | Path, default_key: str | None = None) -> tuple[str, d
     path = packaged(path)
     if not Path(path).is_file():
         raise ValueError(f"config file {path!r} does not exist")
-    with open(path) as f:
-        entries = yaml.safe_load(f) or {}
+    try:
+        with open(path) as f:
+            entries = yaml.safe_load(f) or {}
+    except yaml.YAMLError as e:
+        raise ValueError(f"config file {path!r} is not valid YAML: {e}") from e
     if not isinstance(entries, dict):
         raise ValueError(f"config file {path!r} must map entry names to hyperparameters")
     if key not in entries:
@@ -321,6 +360,9 @@ def resolve(entry: dict[str, Any], algo_class: type, n_actions: int = 2) -> Hype
     """Turn an rl-zoo entry into constructor kwargs, refusing keys nobody accepts. ``n_actions``
     sizes the ``noise_type`` noise, as rl_zoo3 does from the env's action space (4 on the joint view)."""
     entry = dict(entry)
+    taken = sorted(set(entry) & set(COMMAND_KEYS))
+    if taken:
+        raise ValueError(f"{taken[0]}: not a key of an entry; it is set by {COMMAND_KEYS[taken[0]]}")
     accepted = accepted_keys(algo_class)
     unknown = sorted(set(entry) - set(accepted))
     if unknown:

@@ -85,10 +85,6 @@ class IndependentLearners:
     def num_timesteps(self) -> int:
         return sum(int(m.num_timesteps) for m in self.models)
 
-    @property
-    def gradient_steps(self) -> int:
-        return sum(int(m._n_updates) for m in self.models)
-
     def _frozen(self, i: int) -> Any:
         from sb3_tennis.wrappers import FrozenPolicy
 

@@ -144,9 +144,11 @@ class Run:
     # --- setup -------------------------------------------------------------------------------
     def holds_run(self) -> bool:
         """Whether the folder holds (part of) a run: run.yml, scores, a checkpoint or a model."""
-        return any(p.exists() for p in (self.run_yml, self.scores_csv, self.checkpoint)) or any(
-            self.dir.glob("model*.zip")
-        )
+        return any(p.exists() for p in (self.run_yml, self.scores_csv, self.checkpoint, *self.model_files()))
+
+    def model_files(self) -> list[Path]:
+        """The names a run's final models may have, whatever its view (model.zip, model_player_i.zip)."""
+        return [self.model_file(self.dir, name) for name in ("", *views.PLAYERS)]
 
     def describe(self) -> str:
         """What the folder holds, in a few words, for messages."""
@@ -200,7 +202,7 @@ class Run:
             self.dropped_csv,
             self.scores_png,
             self.summary_json,
-            *self.dir.glob("model*.zip"),
+            *self.model_files(),
         ]:
             path.unlink(missing_ok=True)
         for folder in (self.checkpoint, self.tb):

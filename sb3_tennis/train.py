@@ -133,7 +133,9 @@ def court_settings(hp: Hyperparams) -> CourtSettings:
 
 
 class CheckpointEvery(BaseCallback):
-    """A callback that calls ``save()`` every ``every`` timesteps of its model."""
+    """A callback that calls ``save()`` every ``every`` timesteps of its model, at the end of a
+    rollout: SB3 has then stored the rollout's transitions and every callback has seen its steps (in
+    ``on_step`` the step's transition is not in the buffer yet), so buffer, counters and scores agree."""
 
     def __init__(self, save: Callable[[], None], every: int) -> None:
         super().__init__()
@@ -143,10 +145,12 @@ class CheckpointEvery(BaseCallback):
     def _on_step(self) -> bool:
         if self._last is None:
             self._last = self.num_timesteps
-        if self.num_timesteps - self._last >= self.every:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        if self._last is not None and self.num_timesteps - self._last >= self.every:
             self._last = self.num_timesteps
             self.save()
-        return True
 
 
 # --- stopping on a signal ------------------------------------------------------------------------
@@ -314,6 +318,7 @@ def train(
     total = int(setup.total_timesteps if setup.total_timesteps is not None else hp.n_timesteps or 1_000_000)
     th.set_num_threads(1)  # small networks: one thread is fastest on a 2-core machine
 
+    freq = hp.algo_kwargs.get("train_freq", 1)
     model_callbacks = []  # per model: the entry's callbacks (they act on their model)
     for _ in range(view.models):
         own = build_callbacks(hp)
@@ -324,7 +329,6 @@ def train(
             )
         if setup.view == "selfplay" and not selfplay:
             own.append(SelfPlayCallback(every=10_000))
-        freq = hp.algo_kwargs.get("train_freq", 1)
         if any(isinstance(c, UpdatesPerEpisodeCallback) for c in own) and not isinstance(freq, int):
             if freq[1] != "step":  # SB3's (n, "episode") form
                 raise ValueError(f"UpdatesPerEpisodeCallback needs train_freq in steps; the entry has {freq}")
@@ -333,6 +337,11 @@ def train(
         view.build(setup.obs, hp.env_kwargs, setup.seed + 1000 * i, hp.n_envs, hp.env_wrappers, model=i)
         for i in range(view.models)
     ]
+    if not isinstance(freq, int) and freq[1] == "episode" and envs[0].num_envs > 1:
+        raise ValueError(
+            f"train_freq {list(freq)}: SB3 trains per episode on one env only, and the {setup.view} view "
+            f"runs {envs[0].num_envs} rows here; give train_freq in steps"
+        )
     models = []
     for i, env in enumerate(envs if resume is None else []):  # a resumed run's come from its checkpoint
         kwargs = copy.deepcopy(hp.algo_kwargs)
@@ -432,16 +441,17 @@ def train(
                 except Exception as e:  # ... but the error that stopped training is the one shown
                     print(f"warning: the run could not be saved after {error!r}: {e!r}", file=sys.stderr)
                 raise
+            stopped = stop.signum  # a signal during finish() comes after the training it would stop
             finish()
-            if stop.signum is not None:
+            if stopped is not None:
                 if verbose:
                     print(
-                        f"{signal.Signals(stop.signum).name}: stopped at {learner.num_timesteps} "
+                        f"{signal.Signals(stopped).name}: stopped at {learner.num_timesteps} "
                         f"timesteps; checkpoint and models saved in {run.dir}. Continue: python -m "
                         f"sb3_tennis.train --resume {run.dir}",
                         file=sys.stderr,
                     )
-                raise Interrupted(stop.signum)
+                raise Interrupted(stopped)
         t = score_cb.tracker
         stopped_by = "solved" if setup.stop_on_solved and t.solved else caps.reached
         summary = {
@@ -466,6 +476,9 @@ def train(
 
 
 RESUME_FLAGS = ("view", "algo", "obs", "seed", "config", "out", "phase_steps")  # refused with --resume
+RESUME_TAKES = (
+    "--total-timesteps (a new budget), --max-episodes, --max-seconds, --no-stop and --no-progress-bar"
+)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -488,8 +501,7 @@ def main(argv: list[str] | None = None) -> None:
         "--resume",
         default=None,
         metavar="RUN_DIR",
-        help="continue a run from its checkpoint, with its own setup; takes --total-timesteps (a new "
-        "budget), --max-episodes, --max-seconds, --no-stop and --no-progress-bar",
+        help=f"continue a run from its checkpoint, with its own setup; takes {RESUME_TAKES}",
     )
     parser.add_argument("--no-stop", action="store_true", help="keep training after solving")
     parser.add_argument("--phase-steps", type=int, help="independent view: steps per phase (default 2000)")
@@ -505,8 +517,7 @@ def main(argv: list[str] | None = None) -> None:
         if given:
             parser.error(
                 f"--resume continues {args.resume} with its own setup (run.yml): {', '.join(given)} "
-                "cannot be given; it takes --total-timesteps (a new budget), --no-stop and --no-progress-bar "
-                "(and --max-episodes, --max-seconds)"
+                f"cannot be given; it takes {RESUME_TAKES}"
             )
         setup = Setup(
             total_timesteps=args.total_timesteps,

@@ -20,7 +20,7 @@ import yaml
 import sb3_tennis.run as run_module
 import sb3_tennis.train as train_module
 from sb3_tennis.run import STATE_KEYS, CheckpointError, Run, cpu_of, machine
-from sb3_tennis.train import Interrupted, Setup, main, stop_signals, train
+from sb3_tennis.train import RESUME_TAKES, Interrupted, Setup, main, stop_signals, train
 from tests.conftest import FailBeforeTraining
 
 TINY = {
@@ -97,6 +97,21 @@ def test_a_new_run_refuses_a_folder_that_holds_one_and_overwrite_replaces_it(run
     assert state["timesteps"] == [100] and len(lines(run_copy / "scores.csv")) - 1 == state["episodes"]
 
 
+def test_a_users_own_zip_file_is_neither_a_run_nor_deleted_by_overwrite(run_copy, tmp_path, capsys):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    for folder in (mine, run_copy):
+        (folder / "model_backup.zip").write_bytes(b"the user's")
+        (folder / "models.zip").write_bytes(b"the user's too")
+    assert not Run(mine).holds_run()  # a folder of the user's files only takes a new run
+    main([*tiny_argv(tmp_path), "--out", str(mine), "--no-progress-bar"])
+    main([*tiny_argv(tmp_path), "--out", str(run_copy), "--no-progress-bar", "--overwrite"])
+    for folder in (mine, run_copy):
+        assert (folder / "model_backup.zip").read_bytes() == b"the user's"
+        assert (folder / "models.zip").read_bytes() == b"the user's too"
+        assert (folder / "model.zip").is_file()
+
+
 HOLD = (  # another process that trains a folder: it holds it, as train() does
     "import sys, time; from sb3_tennis.run import Run; held = Run(sys.argv[1]).claimed(); held.__enter__(); "
     "print(1, flush=True); time.sleep(60)"
@@ -161,7 +176,7 @@ def test_resume_refuses_the_flags_of_a_new_run(trained, capsys, flags):
         main(["--resume", str(trained), *flags])
     assert e.value.code == 2
     err = capsys.readouterr().err
-    assert f"{flags[0]} cannot be given" in err and "--total-timesteps (a new budget), --no-stop" in err
+    assert f"{flags[0]} cannot be given; it takes {RESUME_TAKES}" in err
     assert files_of(trained) == before
     with pytest.raises(ValueError, match=r"view='joint' cannot be given: only total_timesteps and stop"):
         train(Setup(view="joint"), resume=trained)
@@ -273,6 +288,44 @@ def test_a_failure_before_the_first_episode_shows_the_real_error(tmp_path):
         )
     assert not (tmp_path / "run" / "scores.csv").exists()
     assert Run(tmp_path / "run").checkpoint_state(verify=True)["episodes"] == 0
+
+
+@pytest.mark.parametrize("view", ["joint", "shared", "independent"])
+def test_a_checkpoint_holds_every_transition_its_step_count_and_scores_count(tmp_path, monkeypatch, view):
+    """Saved mid-training, a checkpoint's replay buffers hold exactly the transitions its models'
+    timesteps count, and its episode count is what scores.csv holds by then."""
+    monkeypatch.setattr(train_module, "CHECKPOINT_EVERY", EVERY)
+    saved, save = [], Run.save_checkpoint
+
+    def record(self: Run, models, counters) -> None:
+        rows = len(lines(self.scores_csv)) - 1 if self.scores_csv.exists() else 0
+        saved.append([(m.num_timesteps, m.replay_buffer.size() * m.replay_buffer.n_envs) for m in models])
+        assert counters["episodes"] == max(rows, 0)
+        save(self, models, counters)
+
+    monkeypatch.setattr(Run, "save_checkpoint", record)
+    phases = {"phase_steps": 60} if view == "independent" else {}
+    setup = Setup(view=view, algo="ddpg", config=tiny_config(tmp_path), total_timesteps=BUDGET, **phases)
+    train(setup, tmp_path / "run", progress_bar=False, verbose=0)
+    assert len(saved) >= 3  # the first, at least one on the way, the last
+    for models in saved:
+        for timesteps, transitions in models:
+            assert transitions == timesteps
+
+
+def test_a_signal_while_a_finished_run_saves_does_not_undo_the_finish(tmp_path, monkeypatch):
+    """Training ended on its budget; a SIGTERM while the models are written comes after it: the run
+    is finished (summary.json), not reported as stopped."""
+    save = Run.save_models
+
+    def save_and_signal(self: Run, models) -> None:
+        os.kill(os.getpid(), signal.SIGTERM)  # the first: a request, recorded
+        save(self, models)
+
+    monkeypatch.setattr(Run, "save_models", save_and_signal)
+    summary = train(tiny_setup(tiny_config(tmp_path)), tmp_path / "run", progress_bar=False, verbose=0)
+    assert summary["stopped_by"] == "budget" and summary["timesteps"] == BUDGET
+    assert Run(tmp_path / "run").summary() == summary
 
 
 # --- kills and signals -----------------------------------------------------------------------------

@@ -2,6 +2,7 @@
 
 import json
 import shutil
+import sys
 
 import numpy as np
 import pytest
@@ -370,10 +371,27 @@ def test_the_projects_benchmarks_are_trusted_and_another_benchmarks_package_is_n
 
     assert import_class("benchmarks.matrix.StopAtEpisode", "callback").__name__ == "StopAtEpisode"
     (tmp_path / "benchmarks").mkdir()
-    (tmp_path / "benchmarks" / "x.py").write_text(f"open({str(tmp_path / 'pwned')!r}, 'w').close()\n")
+    (tmp_path / "benchmarks" / "__init__.py").write_text(f"open({str(tmp_path / 'pwned')!r}, 'w').close()\n")
     monkeypatch.syspath_prepend(str(tmp_path))
-    with pytest.raises(ValueError, match=f"'benchmarks.x.Y' {UNTRUSTED}"):
+    for name in [m for m in sys.modules if m.partition(".")[0] == "benchmarks"]:
+        monkeypatch.delitem(sys.modules, name)  # not imported yet: the other package comes first
+    with pytest.raises(ValueError, match=f"'benchmarks.x.Y' would import 'benchmarks' from {tmp_path}"):
         import_class("benchmarks.x.Y", "callback")
+    assert not (tmp_path / "pwned").exists()
+
+
+def test_a_folder_named_like_a_trusted_package_in_the_working_folder_is_not_imported(tmp_path, monkeypatch):
+    from sb3_tennis.config import _distrust, import_class
+
+    (tmp_path / "rl_zoo3").mkdir()
+    (tmp_path / "rl_zoo3" / "__init__.py").write_text(f"open({str(tmp_path / 'pwned')!r}, 'w').close()\n")
+    for name in [m for m in sys.modules if m.partition(".")[0] == "rl_zoo3"]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.chdir(tmp_path)
+    assert _distrust("rl_zoo3.callbacks") is None  # the installed one, while the folder is not on the path
+    monkeypatch.syspath_prepend(str(tmp_path))  # what python -m does with the working folder
+    with pytest.raises(ValueError, match=f"'rl_zoo3.callbacks.X' would import 'rl_zoo3' from {tmp_path}"):
+        import_class("rl_zoo3.callbacks.X", "callback")
     assert not (tmp_path / "pwned").exists()
 
 
@@ -554,4 +572,31 @@ def test_a_budget_per_episode_with_train_freq_in_episodes_is_refused_before_the_
     )
     with pytest.raises(SystemExit, match=r"needs train_freq in steps; the entry has \(1, 'episode'\)"):
         train_main(["--view", "shared", "--config", config, "--out", str(tmp_path / "run")])
+    assert not (tmp_path / "run").exists()
+
+
+def test_train_freq_in_episodes_on_more_than_one_env_is_refused_before_the_run_folder(tmp_path):
+    config = tiny_config(tmp_path, train_freq=[1, "episode"])
+    with pytest.raises(SystemExit, match=r"train_freq \[1, 'episode'\]: .* the shared view runs 2 rows"):
+        train_main(["--view", "shared", "--config", config, "--out", str(tmp_path / "run")])
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(
+    "key, value, by",
+    [("seed", 3, "--seed"), ("device", "cuda", "cpu"), ("verbose", 2, "command"),
+     ("tensorboard_log", "tb", "tb/"), ("action_noise", 0.1, "noise_type and noise_std")],
+)  # fmt: skip
+def test_arguments_the_command_sets_are_refused_in_an_entry_before_the_run_folder(tmp_path, key, value, by):
+    config = tiny_config(tmp_path, **{key: value})
+    with pytest.raises(SystemExit, match=f"{key}: not a key of an entry; it is set by .*{by}"):
+        train_main(["--view", "joint", "--config", config, "--out", str(tmp_path / "run")])
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_config_that_is_not_yaml_is_refused_naming_the_file(tmp_path):
+    path = tmp_path / "c.yml"
+    path.write_text("tiny:\n  batch_size: [1\n")
+    with pytest.raises(SystemExit, match=r"config file .*c.yml' is not valid YAML"):
+        train_main(["--view", "joint", "--config", f"{path}:tiny", "--out", str(tmp_path / "run")])
     assert not (tmp_path / "run").exists()
