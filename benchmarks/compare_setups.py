@@ -240,6 +240,10 @@ def _caps(args: argparse.Namespace) -> tuple[Caps, int]:
     return Caps(int(timesteps), episodes or None, None if minutes is None else 60 * minutes), after_solve
 
 
+HEARTBEAT_INTERVAL = 30  # seconds, a database storage's default
+WORKER_FLAGS = ("--max-runs", "--heartbeat-interval", "--grace-period")  # a study worker's only
+
+
 def run_study(args: argparse.Namespace, out: Path) -> None:
     """--storage: work on the matrix study, or report it."""
     from benchmarks import matrix_study
@@ -248,7 +252,8 @@ def run_study(args: argparse.Namespace, out: Path) -> None:
         raise ValueError("--run is one run on this machine: without --storage")
     if args.max_runs is not None and args.max_runs < 1:
         raise ValueError(f"--max-runs {args.max_runs}: expected a number of runs >= 1")
-    if args.heartbeat_interval < 1 or (args.grace_period is not None and args.grace_period < 1):
+    heartbeat_interval = HEARTBEAT_INTERVAL if args.heartbeat_interval is None else args.heartbeat_interval
+    if heartbeat_interval < 1 or (args.grace_period is not None and args.grace_period < 1):
         raise ValueError("--heartbeat-interval and --grace-period: expected seconds >= 1")
     name = args.study_name or matrix_study.DEFAULT_STUDY
     from sb3_tennis.storages import open_storage, shown_storage, storage_file
@@ -265,6 +270,8 @@ def run_study(args: argparse.Namespace, out: Path) -> None:
             study = optuna.load_study(study_name=name, storage=open_storage(args.storage))
         except KeyError:
             raise ValueError(f"no study {name!r} in {shown_storage(args.storage)}") from None
+        if "matrix" not in study.user_attrs:
+            raise ValueError(f"study {name!r} in {shown_storage(args.storage)} is not a matrix study")
         rows = matrix_study.rows(study)
         if args.publish and study.user_attrs["matrix"]["smoke"]:
             raise ValueError(f"study {name!r} is a smoke benchmark: nothing to publish")
@@ -273,7 +280,7 @@ def run_study(args: argparse.Namespace, out: Path) -> None:
             publish(rows, ROOT / "docs", ROOT / "docs" / "benchmark.md")
         return
     caps, after_solve = _caps(args)
-    storage = open_storage(args.storage, args.heartbeat_interval, args.grace_period)
+    storage = open_storage(args.storage, heartbeat_interval, args.grace_period)
     study = matrix_study.open_matrix(
         storage, name, select(args.only), _seeds(args), caps, after_solve, args.smoke
     )
@@ -318,7 +325,7 @@ def main(argv: list[str] | None = None) -> None:
         metavar="EPISODES",
         help=f"episodes a solved run trains on, to see a collapse (default {DEFAULT_AFTER_SOLVE}; 0: stop)",
     )
-    parser.add_argument("--report", action="store_true", help="no training: CSV, plots and table only")
+    parser.add_argument("--report", action="store_true", help="no training: CSV, plots, table, ranking")
     parser.add_argument(
         "--publish",
         action="store_true",
@@ -349,7 +356,10 @@ def main(argv: list[str] | None = None) -> None:
         help="this worker stops after N runs, between two runs (default: when the grid is done)",
     )
     distributed.add_argument(
-        "--heartbeat-interval", type=int, default=30, help="database storages: seconds between heartbeats"
+        "--heartbeat-interval",
+        type=int,
+        default=None,
+        help=f"database storages: seconds between heartbeats (default {HEARTBEAT_INTERVAL})",
     )
     distributed.add_argument(
         "--grace-period",
@@ -378,6 +388,10 @@ def main(argv: list[str] | None = None) -> None:
         elif args.storage is None and not Path(out).is_dir():
             flag = "--publish" if args.publish else "--report"
             raise ValueError(f"{flag} reads the run folders under {out}: no such folder")
+        worker_flags = [f for f in WORKER_FLAGS if getattr(args, f.strip("-").replace("-", "_")) is not None]
+        if worker_flags and (args.storage is None or args.report or args.publish):
+            raise ValueError(f"{worker_flags[0]} is a flag of a worker of the matrix study: it needs "
+                             "--storage, and --report/--publish train nothing")  # fmt: skip
         if args.storage is not None:
             return run_study(args, out)
         if args.study_name is not None:

@@ -342,7 +342,9 @@ def smoke_config(bench_setup: BenchSetup, folder: Path) -> str:
     return f"{path}:smoke"
 
 
-def _warn_if_stale(folder: Path, bench_setup: BenchSetup, seed: int, entry: dict[str, Any]) -> None:
+def _warn_if_stale(
+    folder: Path, bench_setup: BenchSetup, seed: int, entry: dict[str, Any], exact: bool = False
+) -> None:
     doc = Run(folder).read()
     recorded = {k: doc["setup"][k] for k in ("view", "algo", "obs", "seed")}
     wanted = {"view": bench_setup.view, "algo": bench_setup.algo, "obs": bench_setup.obs, "seed": seed}
@@ -350,6 +352,11 @@ def _warn_if_stale(folder: Path, bench_setup: BenchSetup, seed: int, entry: dict
         raise ValueError(f"{folder} holds a run of {recorded}, not of {wanted}: move it away")
     recorded_hp = {**doc["hyperparams"], "callback": callback_list(doc["hyperparams"].get("callback"))}
     wanted_hp = {**entry, "callback": callback_list(entry.get("callback"))}
+    if recorded_hp != wanted_hp and exact:
+        raise ValueError(
+            f"{folder} was trained with other hyperparameters than its entry has now: a study counts "
+            "only runs of its own entries; use another --out"
+        )
     if recorded_hp != wanted_hp:
         print(
             f"warning: {folder} was trained with other hyperparameters than its entry has now; "
@@ -369,10 +376,12 @@ def launch(
     verbose: int = 1,
     log=print,
     wait: bool = False,
+    exact: bool = False,
 ) -> str:
     """Train, continue or skip the run (``bench_setup``, ``seed``) in ``out``. Returns what it did:
     ``started``, ``resumed``, ``after-solve``, ``skipped`` (finished) or ``locked`` (another process
-    is training it; with ``wait``, it waits for that process instead, then goes on)."""
+    is training it; with ``wait``, it waits for that process instead, then goes on). ``exact`` (a
+    study's run): a folder trained with other caps or hyperparameters is refused, not continued."""
     folder = run_dir(out, bench_setup.name, seed)
     folder.mkdir(parents=True, exist_ok=True)
     tag = f"[{bench_setup.name} seed {seed}]"
@@ -386,6 +395,10 @@ def launch(
         if bench and bool(bench.get("smoke")) != smoke:
             kind = "a smoke run" if bench.get("smoke") else "a full run"
             raise ValueError(f"{folder} holds {kind}: use another --out")
+        made = {k: bench.get(k) for k in caps.record()}
+        if exact and bench and made != caps.record():
+            raise ValueError(f"{folder} holds a run made with the caps {made}, not {caps.record()}: a "
+                             "study counts only runs of its own caps; use another --out")  # fmt: skip
         actions = []
         for _ in range(3):  # at most: start or resume, then the after-solve phase, then nothing to do
             if read_state(folder) is None:
@@ -399,7 +412,7 @@ def launch(
                 action, kwargs = "started", {"out": folder, "overwrite": not Run(folder).state_json.exists()}
             else:
                 entry = smoke_entry(bench_setup) if smoke else bench_setup.entry()
-                _warn_if_stale(folder, bench_setup, seed, entry)
+                _warn_if_stale(folder, bench_setup, seed, entry, exact)
                 row = read_run(folder)
                 assert row is not None
                 action, kwargs = _next_step(folder, row, caps, after_solve)

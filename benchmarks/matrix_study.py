@@ -40,11 +40,19 @@ import optuna
 
 from benchmarks.matrix import BY_NAME, CSV_COLUMNS, BenchSetup, Caps, launch, read_run, run_dir
 from sb3_tennis.plot import read_scores
-from sb3_tennis.storages import fail_dead_workers, heartbeat_enabled, mark_worker
+from sb3_tennis.storages import (
+    fail_dead_workers,
+    heartbeat_enabled,
+    mark_worker,
+    requeued,
+    retry_trial,
+)
 from sb3_tennis.train import Interrupted, stop_signals
 
 DEFAULT_STUDY = "tennis-matrix"
 POLL_SECONDS = 5.0  # how often a worker with nothing to do looks for a dead worker's run
+MAX_RETRY = 3  # copies queued of a run that failed, as of a dead worker's (sb3_tennis.storages)
+SETTINGS_WAIT = 10.0  # seconds a worker waits for a study's creator to record the settings
 TrialState = optuna.trial.TrialState
 
 
@@ -103,17 +111,21 @@ def open_matrix(
     space = grid(setups, seeds)
     settings = {"grid": space, **caps.record(), "after_solve": after_solve, "smoke": smoke}
     settings["entries"] = {s.name: s.entry() for s in setups}  # what zoo_configs/ gives each setup
+    sampler = OrderedGridSampler(space)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-        study = optuna.create_study(
-            storage=storage,
-            study_name=study_name,
-            sampler=OrderedGridSampler(space),
-            direction="minimize",
-            load_if_exists=True,
-        )
-    recorded = study.user_attrs.get("matrix")
-    if recorded is None:
+        try:
+            study = optuna.create_study(
+                storage=storage, study_name=study_name, sampler=sampler, direction="minimize"
+            )
+            study.set_user_attr("matrix", settings)  # the creator records the settings
+        except optuna.exceptions.DuplicatedStudyError:
+            study = optuna.load_study(storage=storage, study_name=study_name, sampler=sampler)
+    recorded = _recorded_settings(study)
+    if recorded is None and study.get_trials(deepcopy=False):
+        raise ValueError(f"study {study_name!r} holds trials but no matrix settings: it is not a matrix "
+                         "study (tune.py's?); use another --study-name")  # fmt: skip
+    if recorded is None:  # its creator stopped before it recorded them: this worker's are the study's
         study.set_user_attr("matrix", settings)
     elif recorded != settings:
         shown = "; ".join(
@@ -124,6 +136,17 @@ def open_matrix(
         raise ValueError(f"study {study_name!r} was created with other settings ({shown}): "
                          "start this worker with the study's, or use another --study-name")  # fmt: skip
     return study
+
+
+def _recorded_settings(study: optuna.Study, wait: float = SETTINGS_WAIT) -> dict[str, Any] | None:
+    """The study's matrix settings, waiting up to ``wait`` seconds for a worker that has just
+    created the study to record them."""
+    deadline = time.monotonic() + wait
+    while True:
+        recorded = study._storage.get_study_user_attrs(study._study_id).get("matrix")
+        if recorded is not None or time.monotonic() >= deadline:
+            return recorded
+        time.sleep(0.5)
 
 
 def entry_changes(recorded: dict[str, dict[str, Any]], current: dict[str, dict[str, Any]]) -> str:
@@ -197,8 +220,10 @@ def run_point(
     space = trial.study.user_attrs["matrix"]["grid"]
     name = trial.suggest_categorical("setup", space["setup"])
     seed = int(trial.suggest_categorical("seed", space["seed"]))
+    if (name, seed) in progress(trial.study)["done"]:  # a second copy (queued twice): runs nothing
+        raise optuna.TrialPruned(f"({name}, {seed}) already has a finished run")
     try:
-        launch(BY_NAME[name], seed, out, caps, after_solve, smoke, verbose=0, log=log, wait=True)
+        launch(BY_NAME[name], seed, out, caps, after_solve, smoke, verbose=0, log=log, wait=True, exact=True)
     except KeyboardInterrupt:  # SIGINT/SIGTERM: the run stays at its last checkpoint; queue it again
         trial.study.enqueue_trial(
             {"setup": name, "seed": seed}, user_attrs={"interrupted_trial": trial.number}
@@ -212,6 +237,35 @@ def run_point(
     trial.set_user_attr("row", {k: row[k] for k in CSV_COLUMNS})
     trial.set_user_attr("scores", [round(float(s), 3) for s in scores])
     return float(row["env_steps_to_solve"] if row["solved"] else row["env_steps"])
+
+
+def run_one(
+    study: optuna.Study, out: Path, caps: Caps, after_solve: int, smoke: bool, log: Callable[[str], Any]
+) -> int:
+    """One trial: 1 if it trained (or tried to), 0 if it ran nothing. A run that raised is logged,
+    its trial FAIL, and a copy is queued (``retry_trial``, up to its retries), as for a dead worker."""
+    ids: list[int] = []
+    errors: list[str] = []
+
+    def objective(trial: optuna.Trial) -> float:
+        ids.append(trial._trial_id)
+        try:
+            return run_point(trial, out, caps, after_solve, smoke, log)
+        except optuna.TrialPruned:
+            raise
+        except Exception as e:
+            errors.append(f"{type(e).__name__}: {e}")
+            raise
+
+    study.optimize(objective, n_trials=1, catch=(Exception,))
+    trial = study._storage.get_trial(ids[0]) if ids else None
+    if trial is None or trial.state == TrialState.PRUNED:
+        return 0
+    if trial.state == TrialState.FAIL:
+        again = requeued(retry_trial(study, trial, MAX_RETRY), MAX_RETRY)
+        error = errors[-1] if errors else "no value"
+        log(f"matrix {study.study_name!r}: the run {_point(trial)} failed ({error}): {again}")
+    return 1
 
 
 def work(
@@ -244,8 +298,8 @@ def work(
                 fail_dead_workers(study, storage)
             state = progress(study)
             if state["todo"] or state["waiting"]:
-                study.optimize(lambda t: run_point(t, out, caps, after_solve, smoke, log), n_trials=1)
-                ran, waiting_for = ran + 1, None
+                ran += run_one(study, out, caps, after_solve, smoke, log)
+                waiting_for = None
             elif state["running"]:
                 if waiting_for != state["running"]:
                     waiting_for = state["running"]

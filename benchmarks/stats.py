@@ -5,9 +5,11 @@ of court steps) and the probability of improvement between setups.
 
 The score of a run is its court steps to solve, lower is better. A run that did not solve within its
 caps counts as ``censor`` court steps: one more than the most court steps any run of the comparison
-played, so that it ranks behind every solved run, the slowest included (its true value is larger
-still: an IQM with more than a quarter of a setup's runs unsolved is a lower bound). One task
-(Tennis), so the stratified bootstrap resamples runs within each setup.
+played, so that it ranks behind every solved run, the slowest included. That is a ranking
+convention, not a bound: an unsolved run's true court steps to solve are only known to exceed those
+it played, and the censor value moves with the slowest run of the comparison, so IQMs compare within
+one publication, not across two. One task (Tennis), so the stratified bootstrap resamples runs
+within each setup.
 """
 
 from __future__ import annotations
@@ -152,7 +154,8 @@ def markdown(result: dict[str, Any]) -> str:
     neighbouring pair saying whether the difference is significant."""
     agg, cap = result["aggregates"], result["censor"]
     lines = [
-        f"Court steps to solve (unsolved runs count as {_steps(cap)}, one more than any run played); "
+        f"Court steps to solve (unsolved runs count as {_steps(cap)}, one more than any run played: "
+        "they rank behind every solved run, a convention that compares within this table only); "
         f"IQM and median with stratified-bootstrap {CONFIDENCE:.0%} intervals (rliable).",
         "",
         "| rank | setup | runs | IQM court steps (95% CI) | median court steps (95% CI) |",

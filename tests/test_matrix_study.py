@@ -199,6 +199,75 @@ def test_a_worker_with_max_runs_stops_between_runs_and_the_next_worker_goes_on(t
     assert launched == ms.points(study) and ms.progress(study)["done"] == set(ms.points(study))
 
 
+def test_a_run_that_raised_is_logged_and_queued_again_up_to_its_retries(tmp_path, monkeypatch):
+    """An error in a run (a full disk, a bad checkpoint) fails its trial only: the worker logs it,
+    queues a copy (MAX_RETRY in all) and goes on with the grid; the point ends up failed."""
+    study = journal_matrix(tmp_path, seeds=(0,))
+    storage = storages.open_storage(str(tmp_path / "journal.log"))
+    launched = []
+
+    def launch(bench, seed, *args, **kwargs):
+        launched.append((bench.name, seed))
+        if bench.name == "shared-ddpg":
+            raise OSError("no space left on device")
+
+    monkeypatch.setattr(ms, "launch", launch)
+    monkeypatch.setattr(ms, "read_run", lambda folder: dict.fromkeys(ms.CSV_COLUMNS, 1))
+    monkeypatch.setattr(ms, "read_scores", lambda path, episodes=None: {"score": []})
+    logged = []
+    assert (
+        ms.work(study, storage, tmp_path / "out", Caps(400), 0, True, log=logged.append) == 2 + ms.MAX_RETRY
+    )
+    assert (
+        launched.count(("shared-ddpg", 0)) == 1 + ms.MAX_RETRY and launched.count(("selfplay-ddpg", 0)) == 1
+    )
+    failures = [line for line in logged if "failed (OSError: no space left on device)" in line]
+    assert len(failures) == 1 + ms.MAX_RETRY
+    assert all("queued again" in line for line in failures[:-1]) and "not queued again" in failures[-1]
+    state = ms.progress(study)
+    assert state["failed"] == {("shared-ddpg", 0)} and state["done"] == {("selfplay-ddpg", 0)}
+    assert "1 failed: [('shared-ddpg', 0)]" in logged[-1]
+
+
+def test_a_second_copy_of_a_finished_run_runs_nothing_and_counts_as_no_run(tmp_path, monkeypatch):
+    study = journal_matrix(tmp_path, seeds=(0,))
+    storage = storages.open_storage(str(tmp_path / "journal.log"))
+    launched = []
+    monkeypatch.setattr(ms, "launch", lambda bench, seed, *a, **k: launched.append((bench.name, seed)))
+    monkeypatch.setattr(ms, "read_run", lambda folder: dict.fromkeys(ms.CSV_COLUMNS, 1))
+    monkeypatch.setattr(ms, "read_scores", lambda path, episodes=None: {"score": []})
+    assert ms.work(study, storage, tmp_path / "out", Caps(400), 0, True, log=lambda s: None, max_runs=1) == 1
+    study.enqueue_trial({"setup": "shared-ddpg", "seed": 0})  # queued twice (a kill between two writes)
+    assert ms.work(study, storage, tmp_path / "out", Caps(400), 0, True, log=lambda s: None, max_runs=1) == 1
+    assert launched == [("shared-ddpg", 0), ("selfplay-ddpg", 0)]  # the copy ran nothing, the grid went on
+    assert [t.state for t in study.get_trials()] == [
+        TrialState.COMPLETE,
+        TrialState.PRUNED,
+        TrialState.COMPLETE,
+    ]
+
+
+def test_a_study_of_another_kind_is_refused_and_a_folder_of_other_caps_is_not_counted(tmp_path):
+    storage = storages.open_storage(str(tmp_path / "journal.log"))
+    other = optuna.create_study(study_name="m", storage=storage)
+    other.optimize(lambda t: t.suggest_float("x", 0, 1), n_trials=1)  # a tune.py-like study
+    with pytest.raises(ValueError, match="study 'm' holds trials but no matrix settings"):
+        journal_matrix(tmp_path)
+    with pytest.raises(SystemExit, match="study 'm' in .* is not a matrix study"):
+        cs.main(["--storage", str(tmp_path / "journal.log"), "--study-name", "m", "--report"])
+    optuna.create_study(study_name="empty", storage=storage)  # its creator died before the settings
+    setups = [BY_NAME[n] for n in SETUPS]
+    study = ms.open_matrix(storage, "empty", setups, (0,), Caps(400), 0, True)
+    assert study.user_attrs["matrix"]["grid"] == ms.grid(setups, (0,))
+
+    out = tmp_path / "out"
+    ms.launch(BY_NAME["shared-ddpg"], 0, out, Caps(400), 0, True, verbose=0, log=lambda s: None)
+    before = (out / "shared-ddpg" / "seed0" / "bench.json").read_text()
+    with pytest.raises(ValueError, match=r"holds a run made with the caps \{'cap': 400.*not \{'cap': 800"):
+        ms.launch(BY_NAME["shared-ddpg"], 0, out, Caps(800), 0, True, log=lambda s: None, exact=True)
+    assert (out / "shared-ddpg" / "seed0" / "bench.json").read_text() == before
+
+
 def test_the_report_from_a_journal_study_is_the_report_from_its_run_folders(tmp_path):
     out = tmp_path / "out"
     args = ["--smoke", "--only", *SETUPS, "--storage", str(tmp_path / "j.log"), "--out", str(out)]
@@ -224,6 +293,12 @@ def test_bad_matrix_study_flags_are_refused(tmp_path):
         (["--storage", str(tmp_path / "j"), "--run", "maddpg", "--seed", "0"], "--run is one run"),
         (["--storage", str(tmp_path / "j"), "--heartbeat-interval", "0"], "expected seconds >= 1"),
         (["--storage", str(tmp_path / "j"), "--max-runs", "0"], "expected a number of runs >= 1"),
+        (["--max-runs", "1"], "--max-runs is a flag of a worker of the matrix study: it needs --storage"),
+        (["--grace-period", "5"], "--grace-period is a flag of a worker"),
+        (
+            ["--storage", str(tmp_path / "j"), "--report", "--heartbeat-interval", "2"],
+            "--heartbeat-interval is a",
+        ),
         (["--storage", str(tmp_path / "j"), "--report"], "--report reads an existing matrix study; storage"),
         (
             ["--storage", str(tmp_path / "j"), "--publish"],
