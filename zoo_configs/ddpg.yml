@@ -4,6 +4,9 @@
 # course-ou is the course code's own process (uniform increments, drifting positive);
 # ornstein-uhlenbeck is SB3's Gaussian one at dt = 1 (rl_zoo3's own noise_type: ornstein-uhlenbeck
 # has SB3's dt = 0.01, which barely explores here).
+# gradient_steps: an entry with an UpdatesPerEpisodeCallback has its gradient steps set by the
+# callback, at the training's start and at each step; its gradient_steps (4, the course's)
+# is what a run without the callback does.
 
 # The default of `make train` and of `python -m sb3_tennis.train`: the course's agent (the entry
 # `course` below) with a budget of 200 gradient steps per episode in place of 4 per court step,

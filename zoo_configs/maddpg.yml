@@ -3,6 +3,9 @@
 # algorithm: run it through the project's entry point (see the README).
 # Exploration: installed by a callback (sb3_tennis.callbacks.ActionNoiseCallback); course-ou is
 # the course code's own process (uniform increments, drifting positive).
+# gradient_steps: an entry with an UpdatesPerEpisodeCallback has its gradient steps set by the
+# callback, at the training's start and at each step; its gradient_steps (4, the course's)
+# is what a run without the callback does.
 
 # The default's recipe made multi-agent: the networks of the course's DDPG agents (128-128,
 # BatchNorm after the first hidden layer, the course's init) as decentralised actors, one shared by
