@@ -117,7 +117,8 @@ def open_storage(
         raise StorageError(f"cannot connect to storage {shown!r}: {reason}") from e
 
     def callback(study: optuna.Study, trial: optuna.trial.FrozenTrial) -> None:  # a stale heartbeat
-        retry_trial(study, trial, max_retry)
+        again = requeued(retry_trial(study, trial, max_retry), max_retry)
+        print(f"trial {trial.number}: its heartbeat is stale: FAIL, {again}", flush=True)
 
     for attempt in range(3):  # workers starting together may race to create the tables
         try:
@@ -179,6 +180,11 @@ def retry_trial(study: optuna.Study, trial: optuna.trial.FrozenTrial, max_retry:
         )
     )
     return True
+
+
+def requeued(queued: bool, max_retry: int | None) -> str:
+    """What became of a FAIL trial that :func:`retry_trial` was asked to queue again."""
+    return "queued again" if queued else f"{max_retry} retries already: not queued again"
 
 
 def fail_dead_workers(

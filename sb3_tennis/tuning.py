@@ -10,12 +10,12 @@
 Every trial is a run of the training command (``sb3_tennis.train.train``) on a zoo entry: the
 project's own entry for the view (``zoo_configs/<algo>.yml``) with the sampled hyperparameters
 put in, written to ``<study folder>/trials/<number>.yml`` (its runs' scores to
-``<number>-seed<S>.csv``). The
-trial trains for ``--n-timesteps`` model timesteps (SB3's ``num_timesteps``, as
+``<number>-seed<S>.csv``). Every trial trains ``--seeds-per-trial`` runs, seeds ``--seed``,
+``--seed`` + 1, ...: trials differ by their hyperparameters only, and one lucky seed does not win.
+Each run (seed) trains for ``--n-timesteps`` model timesteps (SB3's ``num_timesteps``, as
 ``--total-timesteps`` of the training command; on the independent view, both learners' together,
 so give it a budget well above 2 x its 2,000-step phases), or ``--max-minutes`` of training,
-and stops early once solved. Every trial trains ``--seeds-per-trial`` runs, seeds ``--seed``,
-``--seed`` + 1, ...: trials differ by their hyperparameters only, and one lucky seed does not win.
+and stops early once solved.
 
 Objective (minimised): the court steps to solve (the trailing 100-episode mean reaching 0.5), the
 mean over the trial's seeds. A seed that does not solve within the budget costs more than any that
@@ -74,6 +74,7 @@ from sb3_tennis.storages import (
     heartbeat_enabled,
     mark_worker,
     open_storage,
+    requeued,
     retry_trial,
     shown_storage,
     storage_file,
@@ -225,6 +226,12 @@ def _entry_policy_kwargs(entry: dict[str, Any]) -> dict[str, Any]:
     return dict(parse_expression(kwargs) if isinstance(kwargs, str) else kwargs)
 
 
+def expression(value: Any) -> str:
+    """``value`` as an rl-zoo expression that ``parse_expression`` reads back: a class (a torch
+    activation, as ``activation_fn=nn.Tanh`` gives) as ``nn.<Name>``."""
+    return f"nn.{value.__name__}" if isinstance(value, type) else repr(value)
+
+
 def _entry_callback(entry: dict[str, Any], name: str) -> tuple[str, dict[str, Any]] | None:
     """The first item of the entry's ``callback:`` list that names ``name``: (as written, kwargs)."""
     for item in callback_items(entry.get("callback")):
@@ -310,7 +317,9 @@ def sample_entry_params(trial: optuna.Trial, entry: dict[str, Any], algo: str) -
             **_entry_policy_kwargs(entry),
             "norm": trial.suggest_categorical("norm", space["norm"]),
         }
-        params["policy_kwargs"] = "dict(" + ", ".join(f"{k}={v!r}" for k, v in policy_kwargs.items()) + ")"
+        params["policy_kwargs"] = (
+            "dict(" + ", ".join(f"{k}={expression(v)}" for k, v in policy_kwargs.items()) + ")"
+        )
     if "n_steps" in own:
         n_steps = trial.suggest_categorical("n_steps", space["n_steps"])
         if n_steps != 1 or "n_steps" in entry:  # 1 is SB3's default: the entry as it is stays so
@@ -409,19 +418,24 @@ class TrialReportCallback(BaseCallback):
     def _on_training_start(self) -> None:
         self.start = time.perf_counter()
 
+    def update_locals(self, locals_: dict[str, Any]) -> None:
+        """The step's actions and episode scores, checked before any callback's step: the training
+        command's score callback, first, would refuse a non-finite score with an error."""
+        super().update_locals(locals_)
+        actions = locals_.get("actions")
+        if actions is not None and not np.isfinite(actions).all():
+            raise Diverged("diverged: non-finite actions")
+        for info in locals_.get("infos", ()):
+            if "episode_score" in info and not math.isfinite(score := float(info["episode_score"])):
+                raise Diverged(f"diverged: episode score {score}")
+
     def _on_step(self) -> bool:
         p = self.progress
         p.model = self.model
-        actions = self.locals.get("actions")
-        if actions is not None and not np.isfinite(actions).all():
-            raise Diverged("diverged: non-finite actions")
         p.timesteps += self.training_env.num_envs
         for info in self.locals.get("infos", ()):
             if "episode_score" in info:
-                score = float(info["episode_score"])
-                if not math.isfinite(score):
-                    raise Diverged(f"diverged: episode score {score}")
-                p.tracker.add(score)
+                p.tracker.add(float(info["episode_score"]))
         while p.reached(time.perf_counter() - self.start):
             p.passed += 1
             if p.on_checkpoint is not None:
@@ -442,7 +456,8 @@ class StudySetup:
     objective: str = OBJECTIVE
     space: str = "wide"  # SPACES: the algorithm's wide space, or the levers of the view's entry
     entry: dict[str, Any] | None = None  # the view's zoo entry as it was: searched around, or the base
-    reports_per_seed: int = 1  # reports to the pruner per seed (1: at its end only, as older studies)
+    # reports to the pruner per seed (1: at its end only, as older studies; None: the study's own)
+    reports_per_seed: int | None = 1
     seed: int | None = None  # every trial trains seeds seed, seed + 1, ... (None: not yet known)
 
     @classmethod
@@ -544,13 +559,14 @@ def train_seed(
             verbose=0,
             callbacks=[TrialReportCallback(progress)],
         )
+        progress.check_weights()  # a Diverged is a TrialPruned: recorded below
     except optuna.TrialPruned as e:
         trial.set_user_attr("pruned", str(e))
         raise
     except Exception as e:
         try:
             progress.check_weights()
-        except Diverged as d:  # an error of a run gone NaN (e.g. the score callback's): pruned
+        except Diverged as d:  # an error of a run whose weights went NaN: pruned
             trial.set_user_attr("pruned", f"{d} ({type(e).__name__}: {e})")
             raise d from e
         trial.set_user_attr("error", f"{type(e).__name__}: {e}")
@@ -559,7 +575,6 @@ def train_seed(
         if (csv := Run(run_dir).scores_csv).exists():
             shutil.copy(csv, scores)
         shutil.rmtree(run_dir, ignore_errors=True)
-    progress.check_weights()
     solved_at = summary["solved_at"]
     steps = read_scores(scores).get("steps", []) if scores.exists() else []
     at_solve = int(steps[solved_at - 1]) if solved_at and len(steps) >= solved_at else None
@@ -640,55 +655,68 @@ def sampler_seed(seed: int) -> int:
 def open_study(
     storage: optuna.storages.BaseStorage,
     name: str,
-    setup: StudySetup,
+    setup: StudySetup | None,
     sampler: optuna.samplers.BaseSampler | None = None,
-    pruner: optuna.pruners.BasePruner | None = None,
-) -> optuna.Study:
-    """Create the study, or join it; refuse one made for another setup. The process that creates
-    an entry study (``--space entry``) queues its first trial: the entry as it is.
+) -> tuple[optuna.Study, StudySetup]:
+    """Create the study, or join it; refuse one made for another setup. Returns the study and its
+    setup as recorded: what ``setup`` leaves to the study (``reports_per_seed`` None: the study's
+    own, ``REPORTS_PER_SEED`` for a new one) and what an older tune.py's study did not record (its
+    first seed: its trials'; a wide study's base entry) come from the setup read. ``setup`` None: a
+    report, on the study's own setup, which writes nothing. An entry study (``--space entry``)
+    whose trials include no baseline gets it queued: the entry as it is.
 
     Only the process that creates the study records its setup. One that joins a study without a
     setup and without trials waits ``SETUP_WAIT`` seconds for its creator's (a worker started at the
     same moment), and then records its own: an empty study that another program made."""
-    try:
-        study = optuna.create_study(
-            storage=storage, study_name=name, direction="minimize", sampler=sampler, pruner=pruner
-        )
-        created = True
-    except optuna.exceptions.DuplicatedStudyError:
-        study = optuna.load_study(study_name=name, storage=storage, sampler=sampler, pruner=pruner)
-        created = False
+    created = False
+    if setup is not None:  # a report makes no study
+        try:
+            study = optuna.create_study(
+                storage=storage, study_name=name, direction="minimize", sampler=sampler
+            )
+            created = True
+        except optuna.exceptions.DuplicatedStudyError:
+            pass
+    if not created:
+        study = optuna.load_study(study_name=name, storage=storage, sampler=sampler)
     if study.direction != optuna.study.StudyDirection.MINIMIZE:
         raise TuneError(
             f"study {name!r} exists and maximises; tune.py's studies minimise: pick another --study-name"
         )
     stored = None if created else wait_for_setup(study)
-    if stored is not None:  # an older tune.py's study: what it did not record, recorded now
-        older = dict(stored)
-        if stored.get("seed") is None:  # its trials' first seed
-            stored = {**stored, "seed": trials_first_seed(study, setup.seed)}
-        if stored.get("space", "wide") == "wide" and stored.get("entry") is None:
-            stored = {**stored, "entry": setup.entry}  # the base of its trials from now on
-        if stored != older and setup.seed is not None:  # a report (no seed) writes nothing
-            study.set_user_attr("setup", stored)
-    if stored is not None and setup.seed is None:  # a report on the study's own setup
-        setup = replace(setup, seed=stored["seed"])
-    wanted = asdict(setup)
     if stored is None:
+        if setup is None:
+            raise TuneError(
+                f"--n-trials 0 reports on a study of tune.py; study {name!r} records no setup: it was not "
+                "made by tune.py (or is being created now)"
+            )
         if not created and study.get_trials(deepcopy=False):
             raise TuneError(
                 f"study {name!r} exists, with trials, but was not made by tune.py: pick another --study-name"
             )
-        study.set_user_attr("setup", wanted)
-    elif (old := asdict(StudySetup.stored(stored))) != wanted:
-        raise TuneError(
-            f"study {name!r} exists with a different setup: {setup_changes(old, wanted)}; pick another "
-            "--study-name"
-        )
-    if created and setup.space == "entry":
-        baseline = entry_values(setup.entry or {}, setup.algo)
-        study.enqueue_trial(baseline, user_attrs={"baseline": True}, skip_if_exists=True)
-    return study
+        own = replace(setup, reports_per_seed=setup.reports_per_seed or REPORTS_PER_SEED)
+        study.set_user_attr("setup", asdict(own))
+    else:
+        filled = dict(stored)  # an older tune.py's study: what it did not record
+        if filled.get("seed") is None:  # its trials' first seed
+            filled["seed"] = trials_first_seed(study, None if setup is None else setup.seed)
+        if setup is not None and filled.get("space", "wide") == "wide" and filled.get("entry") is None:
+            filled["entry"] = setup.entry  # the base of its trials from now on
+        own = StudySetup.stored(filled)
+        if setup is not None:
+            wanted = replace(setup, reports_per_seed=setup.reports_per_seed or own.reports_per_seed)
+            if asdict(own) != asdict(wanted):
+                raise TuneError(
+                    f"study {name!r} exists with a different setup: "
+                    f"{setup_changes(asdict(own), asdict(wanted))}; pick another --study-name"
+                )
+            if filled != stored:  # recorded once it is this worker's setup too
+                study.set_user_attr("setup", filled)
+    if setup is not None and own.space == "entry":  # its creator may have died before it queued it
+        if not any(t.user_attrs.get("baseline") for t in study.get_trials(deepcopy=False)):
+            baseline = entry_values(own.entry or {}, own.algo)
+            study.enqueue_trial(baseline, user_attrs={"baseline": True}, skip_if_exists=True)
+    return study, own
 
 
 def trials_first_seed(study: optuna.Study, default: int | None) -> int | None:
@@ -889,7 +917,7 @@ def parser() -> argparse.ArgumentParser:
         "--n-timesteps",
         type=int,
         default=100_000,
-        help="budget per trial, in model timesteps (default 100000)",
+        help="budget per run (seed) of a trial, in model timesteps (default 100000)",
     )
     p.add_argument(
         "--seed",
@@ -996,8 +1024,14 @@ def check_args(args: argparse.Namespace) -> StudySetup:
     if args.sampler_seed is not None and not 0 <= args.sampler_seed < 2**32:
         raise TuneError(f"--sampler-seed {args.sampler_seed}: expected an integer from 0 to {2**32 - 1}")
     for flag, path in (("--out", args.out), ("--export", args.export)):
-        if path is not None and Path(path).exists() and (flag == "--out") != Path(path).is_dir():
+        if path is None:
+            continue
+        if Path(path).exists() and (flag == "--out") != Path(path).is_dir():
             raise TuneError(f"{flag} {path!r}: expected {'a folder' if flag == '--out' else 'a file'}")
+        folder = Path(path) if flag == "--out" else Path(path).parent
+        made_in = next(p for p in (folder, *folder.parents) if p.exists())  # the folders made in it
+        if not made_in.is_dir() or not os.access(made_in, os.W_OK | os.X_OK):
+            raise TuneError(f"{flag} {path!r}: {str(made_in)!r} is not a folder this process can write in")
     if args.seed + args.seeds_per_trial - 1 > MAX_SEED:
         raise TuneError(
             f"--seed {args.seed} with --seeds-per-trial {args.seeds_per_trial}: a trial's last seed "
@@ -1024,8 +1058,7 @@ def check_args(args: argparse.Namespace) -> StudySetup:
     max_seconds = None if args.max_minutes is None else 60.0 * args.max_minutes
     return StudySetup(
         args.view, args.algo, args.obs, args.n_timesteps, args.seeds_per_trial, max_seconds,
-        space=args.space, entry=entry, reports_per_seed=args.reports_per_seed or REPORTS_PER_SEED,
-        seed=args.seed,
+        space=args.space, entry=entry, reports_per_seed=args.reports_per_seed, seed=args.seed,
     )  # fmt: skip
 
 
@@ -1053,10 +1086,14 @@ def storage_identity(spec: str, folder: Path) -> str:
 def check_outputs(folder: Path, export: Path | None, name: str, storage: str) -> Callable[[], None]:
     """Refuse a study folder that holds another study's trials (another name, or the same name in
     another storage), and an ``--export`` file that is not this study's: they would be overwritten.
-    Returns what marks the folder as this study's (``study.json``), called once the study is open."""
+    Returns what marks the folder as this study's (``study.json``), called once the study is open,
+    which refuses the folder if another study started beside this one marked it first."""
     mine = {"study": name, "storage": storage_identity(storage, folder)}
     marker = folder / FOLDER_MARKER
-    if marker.is_file():
+
+    def check_marker() -> None:
+        if not marker.is_file():
+            return
         try:
             theirs = json.loads(marker.read_bytes())
             theirs = {key: str(theirs[key]) for key in mine}
@@ -1071,6 +1108,8 @@ def check_outputs(folder: Path, export: Path | None, name: str, storage: str) ->
                 f"{theirs['storage']!r} ({marker}; storage files relative to the folder); this is study "
                 f"{name!r} in {mine['storage']!r}: give another --out"
             )
+
+    check_marker()
     if export is not None and export.is_file():
         second = export.read_bytes().decode(errors="replace").splitlines()[1:2]  # the study's name
         if not (second and second[0].startswith(f"# study {name!r},")):
@@ -1080,11 +1119,18 @@ def check_outputs(folder: Path, export: Path | None, name: str, storage: str) ->
             )
 
     def claim() -> None:
+        """Mark the folder, unless a study started beside this one marked it first: then its own."""
         folder.mkdir(parents=True, exist_ok=True)
         if not marker.is_file():  # whole or not at all: a worker starting beside this one reads it
             partial = marker.with_name(f".{FOLDER_MARKER}.{os.getpid()}")
             partial.write_text(json.dumps(mine, indent=1) + "\n")
-            os.replace(partial, marker)
+            try:
+                os.link(partial, marker)  # unlike a rename, never over a marker made in between
+            except FileExistsError:
+                pass
+            finally:
+                partial.unlink()
+        check_marker()
 
     return claim
 
@@ -1102,32 +1148,17 @@ def tune(argv: list[str] | None = None) -> dict[str, Any]:
     if args.n_trials == 0 and (file := storage_file(args.storage)) is not None and not file.is_file():
         raise TuneError(f"--n-trials 0 reports on an existing study; storage {args.storage!r} does not exist")
     storage = open_storage(args.storage, args.heartbeat_interval, args.grace_period, args.max_retry)
-    exists = name in (names := optuna.get_all_study_names(storage))
-    if args.n_trials == 0 and not exists:
+    if args.n_trials == 0 and name not in (names := optuna.get_all_study_names(storage)):
         raise TuneError(
             f"--n-trials 0 reports on an existing study; {shown_storage(args.storage)} has no study "
             f"{name!r}; it has {sorted(names)}"
         )
-    # a study being created: its creator's setup, which its reports per seed come from
-    stored = wait_for_setup(optuna.load_study(study_name=name, storage=storage)) if exists else None
-    if args.n_trials == 0:  # a report: on the study's own setup, whatever the flags say
-        if stored is None:
-            raise TuneError(
-                f"--n-trials 0 reports on a study of tune.py; study {name!r} records no setup: it was not "
-                "made by tune.py (or is being created now)"
-            )
-        setup = StudySetup.stored(stored)
-    elif args.reports_per_seed is None and stored is not None:  # the study's own (an older one's: 1)
-        setup = replace(setup, reports_per_seed=StudySetup.stored(stored).reports_per_seed)
-    pruner = make_pruner(args.pruner, args.n_startup_trials, setup.seeds, setup.reports_per_seed)
-    study = open_study(storage, name, setup, sampler, pruner)
-    setup = StudySetup.stored(study.user_attrs["setup"])  # the study's own, as recorded
-    if setup.seed is None:  # a report on an older study, which records no seed: its trials'
-        setup = replace(setup, seed=trials_first_seed(study, None))
+    # a report: on the study's own setup, whatever the flags say
+    study, setup = open_study(storage, name, None if args.n_trials == 0 else setup, sampler)
+    study.pruner = make_pruner(args.pruner, args.n_startup_trials, setup.seeds, setup.reports_per_seed)
     if not heartbeat_enabled(storage) and args.n_trials:
         for number, queued in fail_dead_workers(study, storage, args.max_retry).items():
-            again = "queued again" if queued else f"{args.max_retry} retries already: not queued again"
-            print(f"trial {number}: its worker process is gone: FAIL, {again}")
+            print(f"trial {number}: its worker process is gone: FAIL, {requeued(queued, args.max_retry)}")
     claim()
     print(
         f"study {name!r} in {shown_storage(args.storage)}: {len(study.trials)} trials so far; "

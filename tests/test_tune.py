@@ -18,14 +18,17 @@ import threading
 import time
 import uuid
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import optuna
 import pytest
+import torch
 import yaml
 from optuna.trial import TrialState
 from rl_zoo3.exp_manager import ExperimentManager
 from stable_baselines3 import TD3
+from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_tennis import config, storages, tuning, zoo
 from sb3_tennis.callbacks import ActionNoiseCallback, UpdatesPerEpisodeCallback, callback_name
@@ -321,6 +324,18 @@ def test_the_entry_space_keeps_the_entrys_own_callback_settings():
         tuning.entry_values(entry, "ddpg")  # no updates: the callback itself would refuse it
 
 
+def test_the_entry_space_writes_an_entrys_activation_back_as_nn_name():
+    """An activation class in the entry's policy_kwargs is written back as ``nn.Tanh``, which the
+    config loader reads, not as its repr."""
+    entry = tuning.project_entry("shared", "ddpg")
+    entry["policy_kwargs"] = "dict(net_arch=[128, 128], norm='batch', activation_fn=nn.Tanh)"
+    own = tuning.entry_values(entry, "ddpg")
+    params = tuning.sample_entry_params(optuna.trial.FixedTrial({**own, "norm": "layer"}), entry, "ddpg")
+    assert params["policy_kwargs"] == "dict(net_arch=[128, 128], norm='layer', activation_fn=nn.Tanh)"
+    hp = resolve(tuning.build_entry("shared", "ddpg", params, entry), algorithms()["ddpg"])
+    assert hp.algo_kwargs["policy_kwargs"]["activation_fn"] is torch.nn.Tanh
+
+
 @pytest.mark.slow
 def test_an_entry_study_starts_with_the_entry_as_it_is_once(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
@@ -358,6 +373,8 @@ def test_an_entry_study_starts_with_the_entry_as_it_is_once(tmp_path, monkeypatc
         (["--out", "pyproject.toml"], "--out 'pyproject.toml': expected a folder"),
         (["--export", "."], "--export '.': expected a file"),
         (["--export", "pyproject.toml"], "--export 'pyproject.toml' exists and is not an export of study"),
+        (["--out", "pyproject.toml/o"], "--out 'pyproject.toml/o': 'pyproject.toml' is not a folder this"),
+        (["--export", "pyproject.toml/x.yml"], "--export 'pyproject.toml/x.yml': 'pyproject.toml' is not a"),
         (["--seed", "-1"], "seed -1: expected an integer from 0 to 2147483647"),
         (["--seed", str(2**32)], "seed 4294967296: expected an integer from 0 to 2147483647"),
         (["--seed", str(2**31 - 1), "--seeds-per-trial", "2"], "a trial's last seed must be <= 2147483647"),
@@ -394,7 +411,8 @@ def test_bad_input_fails_fast_naming_the_value(argv, message, tmp_path, monkeypa
 
 def test_a_study_of_another_setup_is_refused_before_training(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    made = tuning.StudySetup("shared", "td3", "local", BUDGET)
+    entry = tuning.project_entry("shared", "td3")
+    made = tuning.StudySetup("shared", "td3", "local", BUDGET, entry=entry, reports_per_seed=4, seed=0)
     tuning.open_study(storages.open_storage(tuning.DEFAULT_STORAGE), "s", made)  # as a first run makes it
     with pytest.raises(SystemExit) as e:
         tuning.main(["--study-name", "s", "--view", "joint", "--algo", "ddpg", "--n-trials", "1", *FAST])
@@ -424,7 +442,7 @@ def test_an_older_study_without_a_seed_takes_its_trials_first_seed(tmp_path):
     study.add_trial(optuna.trial.create_trial(value=1.0, user_attrs={"runs": [{"seed": 100}, {"seed": 101}]}))
     with pytest.raises(tuning.TuneError, match=r"seed=100 \(not 0\)"):
         tuning.open_study(storage, "s", tuning.StudySetup("shared", "td3", "local", BUDGET, seed=0))
-    joined = tuning.open_study(storage, "s", tuning.StudySetup("shared", "td3", "local", BUDGET, seed=100))
+    joined, _ = tuning.open_study(storage, "s", tuning.StudySetup("shared", "td3", "local", BUDGET, seed=100))
     assert joined.user_attrs["setup"]["seed"] == 100
 
 
@@ -442,11 +460,74 @@ def test_a_worker_joining_a_study_being_created_takes_its_creators_setup(tmp_pat
     finally:
         later.cancel()
     assert study.user_attrs["setup"] == dataclasses.asdict(creators)
-    assert tuning.open_study(storage, "s", creators).user_attrs["setup"] == dataclasses.asdict(creators)
+    assert tuning.open_study(storage, "s", creators)[0].user_attrs["setup"] == dataclasses.asdict(creators)
     monkeypatch.setattr(tuning, "SETUP_WAIT", 0.3)  # an empty study of another program: after the wait, ours
     optuna.create_study(storage=storage, study_name="foreign", direction="minimize")
-    joined = tuning.open_study(storage, "foreign", creators)
+    joined, _ = tuning.open_study(storage, "foreign", creators)
     assert joined.user_attrs["setup"] == dataclasses.asdict(creators)
+
+
+def test_a_refused_worker_fills_in_nothing_of_an_older_study(tmp_path):
+    """An older study that recorded no seed and no entry, no trial trained yet: a worker with other
+    flags is refused and records nothing, so that the right command joins it, with its seed."""
+    storage = storages.open_storage(str(tmp_path / "journal.log"))
+    older = dataclasses.asdict(tuning.StudySetup("shared", "td3", "local", BUDGET))
+    del older["seed"], older["entry"]
+    study = optuna.create_study(storage=storage, study_name="s", direction="minimize")
+    study.set_user_attr("setup", older)
+    wrong = tuning.StudySetup("joint", "td3", "local", BUDGET, entry={"policy": "MlpPolicy"}, seed=5)
+    with pytest.raises(tuning.TuneError, match=r"view='shared' \(not 'joint'\)"):
+        tuning.open_study(storage, "s", wrong)
+    assert study.user_attrs["setup"] == older  # neither its seed nor its entry
+    entry = tuning.project_entry("shared", "td3")
+    right = tuning.StudySetup("shared", "td3", "local", BUDGET, entry=entry, seed=0)
+    _, setup = tuning.open_study(storage, "s", right)
+    assert setup == right and study.user_attrs["setup"] == {**older, "seed": 0, "entry": entry}
+
+
+def test_a_worker_that_looked_before_the_study_was_made_takes_its_reports_per_seed(tmp_path, monkeypatch):
+    """Worker A makes the study (2 reports a seed) just before worker B, started beside it without
+    --reports-per-seed, would have: B takes the study's own, and its pruner is made for it."""
+    monkeypatch.chdir(tmp_path)
+    storage = storages.open_storage(tuning.DEFAULT_STORAGE)
+    entry = tuning.project_entry("shared", "td3")
+    a = tuning.StudySetup("shared", "td3", "local", BUDGET, 1, entry=entry, reports_per_seed=2, seed=0)
+    create = optuna.create_study
+
+    def a_first(*args, **kwargs):
+        if not optuna.get_all_study_names(storage):
+            create(storage=storage, study_name="s", direction="minimize").set_user_attr(
+                "setup", dataclasses.asdict(a)
+            )
+        return create(*args, **kwargs)
+
+    monkeypatch.setattr(optuna, "create_study", a_first)
+    pruner, pruners, seen = optuna.pruners.NopPruner(), [], []
+    monkeypatch.setattr(tuning, "make_pruner", lambda *args: pruners.append(args) or pruner)
+    monkeypatch.setattr(
+        tuning,
+        "run_trial",
+        lambda trial, s, seed, f: seen.append(trial.study.pruner) or trial.suggest_float("x", 0.0, 1.0),
+    )
+    summary = tuning.main(["--study-name", "s", "--n-trials", "1", *FAST, *ONE_SEED])
+    assert summary["setup"]["reports_per_seed"] == 2
+    assert pruners == [("median", 5, 1, 2)] and seen == [pruner]
+
+
+def test_a_worker_joining_an_entry_study_without_its_baseline_queues_it_once(tmp_path):
+    """The study's creator recorded its setup and died before it queued the entry as it is, and a
+    worker beside it asked for a trial in between: the next worker to join queues the baseline."""
+    storage = storages.open_storage(str(tmp_path / "journal.log"))
+    setup = tuning.check_args(tuning.parser().parse_args(["--algo", "ddpg", "--space", "entry", *FAST]))
+    study = optuna.create_study(storage=storage, study_name="e", direction="minimize")
+    study.set_user_attr("setup", dataclasses.asdict(dataclasses.replace(setup, reports_per_seed=4)))
+    study.ask().suggest_float("learning_rate", 5e-5, 2e-3, log=True)  # a joiner's, RUNNING
+    tuning.open_study(storage, "e", setup)
+    tuning.open_study(storage, "e", setup)  # a third worker: it has its baseline
+    sampled, baseline = study.get_trials()
+    assert "baseline" not in sampled.user_attrs and baseline.state == TrialState.WAITING
+    assert baseline.user_attrs == {"baseline": True}
+    assert baseline.system_attrs["fixed_params"] == tuning.entry_values(setup.entry, "ddpg")
 
 
 @pytest.mark.slow
@@ -465,6 +546,58 @@ def test_a_diverging_run_is_a_pruned_trial_and_the_study_goes_on(tmp_path, monke
     study = load(tmp_path, summary)
     assert [t.state for t in study.trials] == [TrialState.PRUNED, TrialState.COMPLETE]
     assert study.trials[0].user_attrs["pruned"].startswith("diverged: non-finite")
+
+
+def test_weights_gone_nan_at_the_end_of_a_seed_record_why_the_trial_was_pruned(tmp_path, monkeypatch):
+    import sb3_tennis.train
+
+    nan = torch.nn.Linear(1, 1)
+    nan.weight.data.fill_(float("nan"))
+    progress = tuning.TrialProgress()
+
+    def trained(setup, out, **kwargs):  # training ends as it should, its weights NaN
+        progress.model = SimpleNamespace(policy=nan)
+        return {}
+
+    monkeypatch.setattr(sb3_tennis.train, "train", trained)
+    trial = optuna.create_study().ask()
+    setup = tuning.StudySetup("shared", "td3", "local", BUDGET)
+    with pytest.raises(tuning.Diverged):
+        tuning.train_seed(trial, setup, 0, tmp_path / "0.yml", tmp_path / "0-seed0.csv", progress)
+    assert trial.user_attrs["pruned"] == "diverged: non-finite weights in weight"
+
+
+class NanEpisodeScores(BaseCallback):
+    """An entry's callback that makes every episode's score NaN as the step's callbacks are given
+    it, before any of them steps. A config names it ``tests.test_tune.NanEpisodeScores``."""
+
+    def update_locals(self, locals_):
+        for info in locals_.get("infos", ()):
+            if "episode_score" in info:
+                info["episode_score"] = float("nan")
+        super().update_locals(locals_)
+
+    def _on_step(self):
+        return True
+
+
+def test_a_run_whose_episode_score_is_nan_is_a_pruned_trial(tmp_path, monkeypatch, capsys):
+    """Pruned, as a diverged run, before the training command's score callback refuses the score."""
+    monkeypatch.chdir(tmp_path)
+    sample = tuning.SAMPLE_PARAMS["td3"]
+
+    def sample_nan_scores(trial, view):
+        params = sample(trial, view)
+        params["callback"].append("tests.test_tune.NanEpisodeScores")
+        return params
+
+    monkeypatch.setitem(tuning.SAMPLE_PARAMS, "td3", sample_nan_scores)
+    monkeypatch.setattr(config, "TRUSTED_PACKAGES", (*config.TRUSTED_PACKAGES, "tests"))  # its callback's
+    argv = ["--n-trials", "1", "--pruner", "none", "--n-timesteps", "2000", "--no-progress-bar", *ONE_SEED]
+    (trial,) = load(tmp_path, tuning.main(argv)).trials
+    assert trial.state == TrialState.PRUNED and "error" not in trial.user_attrs
+    assert trial.user_attrs["pruned"] == "diverged: episode score nan"
+    assert "PRUNED" in capsys.readouterr().out.split("[diverged: episode score nan]")[0]
 
 
 def test_the_pruner_stops_a_trial_after_its_first_seed(tmp_path, monkeypatch):
@@ -523,7 +656,7 @@ def test_reports_within_a_seed_and_those_a_seed_stopped_before(tmp_path, monkeyp
 
     monkeypatch.setattr(tuning, "train_seed", fake_seed)
     storage = storages.open_storage(tuning.DEFAULT_STORAGE)
-    study = tuning.open_study(storage, "reports", setup)
+    study, _ = tuning.open_study(storage, "reports", setup)
     study.optimize(lambda t: tuning.run_trial(t, setup, 0, tmp_path), n_trials=1)
     (trial,) = study.trials
     b = setup.budget_court_steps()
@@ -556,7 +689,6 @@ def test_no_pruning_before_half_of_the_first_seed(name, reports):
 
 
 def test_the_trial_callback_reports_each_checkpoint_once_and_none_once_solved():
-    from types import SimpleNamespace
 
     setup = tuning.StudySetup("shared", "td3", "local", 1000, max_seconds=40.0, reports_per_seed=4)
     assert setup.checkpoints() == ((250, 10.0), (500, 20.0), (750, 30.0))
@@ -587,6 +719,10 @@ def test_the_objective_ranks_solved_seeds_by_court_steps_and_unsolved_ones_by_th
     assert setup.cost(26_000, 0.6) == 26_000 < setup.cost(49_000, 0.5) < setup.cost(None, 0.49)
     assert setup.cost(None, 0.49) < setup.cost(None, 0.1) < setup.cost(None, None) == 100_000
     assert setup.cost(None, -1.0) == 100_000 and setup.cost(None, 0.25) == 75_000
+
+
+def test_the_help_gives_the_budget_per_run():
+    assert "budget per run (seed) of a trial" in " ".join(tuning.parser().format_help().split())
 
 
 # --- many workers on the CI's PostgreSQL ---------------------------------------------------------
@@ -880,7 +1016,7 @@ def test_a_journal_trial_whose_worker_was_killed_is_failed_and_redone(tmp_path, 
     becomes FAIL when the next worker starts, which runs its copy first."""
     monkeypatch.chdir(tmp_path)
     storage = storages.open_storage(tuning.DEFAULT_STORAGE)
-    study = tuning.open_study(storage, "s", tuning.StudySetup("shared", "td3", "local", BUDGET))
+    study, _ = tuning.open_study(storage, "s", tuning.StudySetup("shared", "td3", "local", BUDGET))
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
     killed = study.ask()
@@ -955,6 +1091,17 @@ def test_a_study_folder_and_an_export_are_never_another_studys(tmp_path, monkeyp
         tuning.check_outputs(tmp_path / "o2", mine, "t", "other.log")
 
 
+def test_of_two_studies_started_into_one_folder_at_once_the_second_is_refused(tmp_path):
+    folder = tmp_path / "o"
+    claims = [tuning.check_outputs(folder, None, name, "j.log") for name in ("a", "b")]  # no marker yet
+    claims[0]()
+    with pytest.raises(tuning.TuneError, match=r"--out '.*o' holds the trials of study 'a'"):
+        claims[1]()
+    claims[0]()  # its own: accepted
+    assert json.loads((folder / "study.json").read_text())["study"] == "a"
+    assert [p.name for p in folder.iterdir()] == ["study.json"]  # no partial marker left
+
+
 def test_the_entry_space_reads_a_noise_callback_without_sigma_at_its_default():
     entry = tuning.project_entry("shared", "ddpg")
     entry["callback"] = ["sb3_tennis.callbacks.ActionNoiseCallback", *entry["callback"][1:]]
@@ -974,6 +1121,20 @@ def test_a_storage_folder_is_made_or_refused_by_name_and_a_journal_ignores_heart
     assert (tmp_path / "sub" / "x.db").is_file()
     with pytest.raises(storages.StorageError, match=r"storage '/proc/nope/j.log': cannot make its folder"):
         storages.open_storage("/proc/nope/j.log")
+
+
+def test_a_stale_heartbeats_trial_says_whether_it_is_queued_again(tmp_path, capsys):
+    storage = storages.open_storage(f"sqlite:///{tmp_path}/h.db", 1, 2, max_retry=1)
+    study = optuna.create_study(storage=storage, study_name="h")
+    x = optuna.distributions.FloatDistribution(0.0, 1.0)
+    study.add_trial(optuna.create_trial(state=TrialState.FAIL, params={"x": 0.5}, distributions={"x": x}))
+    callback = storage.get_heartbeat_stale_trial_callback()  # as Optuna calls it on a stale trial
+    callback(study, study.trials[0])
+    callback(study, study.trials[1])  # the copy's: past --max-retry 1
+    out = capsys.readouterr().out
+    assert "trial 0: its heartbeat is stale: FAIL, queued again" in out
+    assert "trial 1: its heartbeat is stale: FAIL, 1 retries already: not queued again" in out
+    assert len(study.trials) == 2
 
 
 @pytest.mark.slow
