@@ -190,7 +190,11 @@ class CoursePolicy(TD3Policy):
     ) -> None:
         self.norm = check_norm(norm)
         super().__init__(
-            observation_space, action_space, lr_schedule, net_arch or [128, 128], **foreach_optimizer(kwargs)
+            observation_space,
+            action_space,
+            lr_schedule,
+            [128, 128] if net_arch is None else net_arch,
+            **foreach_optimizer(kwargs),
         )
 
     def make_actor(self, features_extractor: Any = None) -> CourseActor:

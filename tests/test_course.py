@@ -256,3 +256,8 @@ def test_the_budget_per_episode_needs_train_freq_in_steps():
     )
     with pytest.raises(ValueError, match="needs train_freq in steps; the model has 1 episode"):
         model.learn(10, callback=UpdatesPerEpisodeCallback(200))
+
+
+def test_an_empty_net_arch_is_refused_not_replaced_by_the_default():
+    with pytest.raises(ValueError, match=r"needs at least 1 hidden layers, got \[\]"):
+        DDPG(CoursePolicy, shared_env(1), policy_kwargs=dict(net_arch=[]))

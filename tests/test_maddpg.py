@@ -274,3 +274,11 @@ def test_the_critics_target_takes_a_buffers_n_step_discounts():
         m.train(gradient_steps=1, batch_size=TINY["batch_size"])
     a, b = (m.critic.state_dict() for m in models)
     assert all(th.equal(a[k], b[k]) for k in a)
+
+
+def test_an_empty_net_arch_gives_linear_actors_as_in_sb3(joint):
+    """net_arch=[] is no hidden layer, as SB3's DDPG builds it, not the default two."""
+    model = MADDPG("MlpPolicy", joint, **{**TINY, "policy_kwargs": dict(net_arch=[])})
+    assert [tuple(w.shape) for w in model.policy.actor.mu.weights] == [(2, 24, 2)]
+    sb3 = DDPG("MlpPolicy", joint, policy_kwargs=dict(net_arch=[]), seed=0)
+    assert [m for m in sb3.actor.mu if isinstance(m, th.nn.Linear)][0].in_features == 48

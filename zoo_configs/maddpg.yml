@@ -59,7 +59,8 @@ matd3:
 # independent DDPG learners, each critic on its own racket's observation and action only
 # (local_critics), actor 24-256-128-2 (tanh), critic (24+2)-256-128-1, learning rates 1e-4, batch
 # 128, buffer 1e5, gamma 0.99, tau 1e-3, one update per court step, the course's noise (uniform
-# increments) theta 0.2 sigma 0.15. Not reproduced: the report's critic gradient clipping at 1.
+# increments) theta 0.2 sigma 0.15. Not reproduced: the report's critic gradient clipping at 1
+# and its fan-in initialisation (course=True would also move the action to the critic's 2nd layer).
 # Measured by `python benchmarks/levers.py seed-report-simultaneous --seed S` (docs/learning.md).
 seed-report:
   n_timesteps: !!float 2e6

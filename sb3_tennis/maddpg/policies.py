@@ -384,7 +384,7 @@ class MADDPGPolicy(TD3Policy):
             observation_space,
             action_space,
             lr_schedule,
-            net_arch or [256, 256],
+            [256, 256] if net_arch is None else net_arch,
             activation_fn,
             n_critics=n_critics,
             **foreach_optimizer(kwargs),
