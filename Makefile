@@ -27,7 +27,7 @@ train: $(STAMP)  ## the default setup until solved: model, scores.csv/png, Tenso
 	$(BIN)/python -m sb3_tennis.evaluate $(RUN) --video $(RUN)/match.gif --video-steps 300
 
 demo: $(STAMP)  ## a rendered match of two random rackets, written to match.gif
-	$(BIN)/python -m sb3_tennis.video --out match.gif --episodes 3
+	$(BIN)/python -m sb3_tennis.video --out match.gif --episodes 3 --overwrite
 
 test: $(STAMP)  ## lint, then the test suite
 	$(BIN)/ruff check .

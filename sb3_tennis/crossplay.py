@@ -38,6 +38,7 @@ from sb3_tennis.evaluate import (
     evaluate,
     load_court_policy,
 )
+from sb3_tennis.run import check_output
 
 Player = CourtPolicy | str | Path  # a court policy, or what load_court_policy takes
 AXES = ("racket A (player_1, left)", "racket B (player_0, right)")  # rows, columns
@@ -215,19 +216,22 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--episodes", type=int, default=EPISODES, help=f"per pair (default {EPISODES})")
     parser.add_argument("--seed", type=int, default=SEED, help=f"first court's seed (default {SEED})")
+    parser.add_argument("--overwrite", action="store_true", help="replace the table and plot --out holds")
     args = parser.parse_args(argv)
     out = Path(args.out)
     try:
-        if out.exists() and not out.is_dir():
-            raise ValueError(f"--out {str(out)!r} is a file, not a folder")
+        check_output(out, "--out", args.overwrite, files=("crossplay.csv", "crossplay.png"))
         check_courts(args.episodes, args.seed, flags="--")
         result = crossplay(args.runs, args.episodes, args.seed)
     except ValueError as e:
         sys.exit(f"error: {e}")
-    out.mkdir(parents=True, exist_ok=True)
-    result.write_csv(out / "crossplay.csv")
-    result.plot(out / "crossplay.png")
     print(result.markdown())
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        result.write_csv(out / "crossplay.csv")
+        result.plot(out / "crossplay.png")
+    except OSError as e:
+        sys.exit(f"error: --out {out}: {e}")
     print(f"wrote {out / 'crossplay.csv'} and {out / 'crossplay.png'}")
 
 

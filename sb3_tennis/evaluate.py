@@ -170,10 +170,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=SEED, help=f"first court's seed (default {SEED})")
     parser.add_argument("--video", default=None, help="also write a GIF of a match (one episode)")
     parser.add_argument("--video-steps", type=int, default=None, help="cut the video after this many steps")
+    parser.add_argument("--overwrite", action="store_true", help="replace the GIF at --video if there is one")
     args = parser.parse_args(argv)
     try:
         if args.video:
-            check_video_path(args.video)
+            check_video_path(args.video, "--video", args.overwrite)
+        elif args.video_steps is not None or args.overwrite:
+            raise ValueError(
+                f"{'--video-steps' if args.video_steps is not None else '--overwrite'} needs --video"
+            )
         if args.video_steps is not None and args.video_steps < 1:
             raise ValueError(f"--video-steps {args.video_steps}: expected an integer >= 1")
         check_courts(args.episodes, args.seed, flags="--")
@@ -192,10 +197,14 @@ def main(argv: list[str] | None = None) -> None:
     if args.video:
         from sb3_tennis.video import record_match
 
+        try:
+            result["video_score"] = record_match(
+                args.video, dict_policy(policy), seed=args.seed, max_steps=args.video_steps
+            )[0]
+        except OSError as e:
+            print(json.dumps(result))  # the evaluation stands
+            sys.exit(f"error: --video {args.video}: {e}")
         result["video"] = args.video
-        result["video_score"] = record_match(
-            args.video, dict_policy(policy), seed=args.seed, max_steps=args.video_steps
-        )[0]
     print(json.dumps(result))
 
 

@@ -6,12 +6,7 @@ import csv
 import itertools
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from sb3_tennis.score import SOLVED_MEAN, ScoreTracker  # noqa: E402
+from sb3_tennis.score import SOLVED_MEAN, ScoreTracker
 
 
 def read_scores(csv_path: str | Path, episodes: int | None = None) -> dict[str, list[float]]:
@@ -24,8 +19,11 @@ def read_scores(csv_path: str | Path, episodes: int | None = None) -> dict[str, 
 
 def plot_scores(csv_path: str | Path, png_path: str | Path, title: str = "") -> None:
     """Score per episode, its trailing 100-episode mean and the 0.5 line."""
+    from matplotlib.figure import Figure  # no pyplot: the user's backend and figures stay as they are
+
     cols = read_scores(csv_path)
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig = Figure(figsize=(8, 4.5))
+    ax = fig.subplots()
     if cols:
         ax.plot(cols["episode"], cols["score"], color="tab:blue", alpha=0.35, lw=0.8, label="score")
         ax.plot(cols["episode"], cols["mean_100"], color="tab:red", lw=2, label="mean of last 100 episodes")
@@ -43,4 +41,3 @@ def plot_scores(csv_path: str | Path, png_path: str | Path, title: str = "") -> 
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(png_path, dpi=100)
-    plt.close(fig)

@@ -51,6 +51,23 @@ class CheckpointError(ValueError):
     """A checkpoint that is missing, incomplete or inconsistent: it is not resumed from."""
 
 
+def check_output(path: str | Path, flag: str, overwrite: bool = True, files: Sequence[str] = ()) -> Path:
+    """An output of a command, checked before any work (``flag`` names it in messages): a file, or
+    with ``files`` a folder that gets those files. The nearest existing folder it is made in must be
+    one this process can write in; without ``overwrite``, a file that is there already is kept."""
+    path = Path(path)
+    if path.exists() and path.is_dir() != bool(files):
+        raise ValueError(f"{flag} {str(path)!r}: expected {'a folder' if files else 'a file'}")
+    start = path if files else path.parent
+    made_in = next(p for p in (start, *start.parents) if p.exists())
+    if not made_in.is_dir() or not os.access(made_in, os.W_OK | os.X_OK):
+        raise ValueError(f"{flag} {str(path)!r}: {str(made_in)!r} is not a folder this process can write in")
+    taken = [str(f) for f in ([path / n for n in files] if files else [path]) if f.exists()]
+    if taken and not overwrite:
+        raise ValueError(f"{flag}: {taken[0]!r} exists; give another {flag}, or --overwrite to replace it")
+    return path
+
+
 def machine(cpuinfo: str | Path = "/proc/cpuinfo") -> str:
     """The CPU and PyTorch build that trained, e.g. ``"AMD EPYC family 23 model 1, 2 cores, torch
     2.13.0+cpu AVX2"`` (the family and model, where ``/proc/cpuinfo`` gives them, tell CPU

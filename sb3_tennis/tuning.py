@@ -67,7 +67,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_tennis import views
 from sb3_tennis.callbacks import UPDATE_CALLBACKS, ActionNoiseCallback, callback_items, callback_name
-from sb3_tennis.run import Run
+from sb3_tennis.run import Run, check_output
 from sb3_tennis.score import SOLVED_MEAN, ScoreTracker
 from sb3_tennis.storages import (
     fail_dead_workers,
@@ -1026,12 +1026,10 @@ def check_args(args: argparse.Namespace) -> StudySetup:
     for flag, path in (("--out", args.out), ("--export", args.export)):
         if path is None:
             continue
-        if Path(path).exists() and (flag == "--out") != Path(path).is_dir():
-            raise TuneError(f"{flag} {path!r}: expected {'a folder' if flag == '--out' else 'a file'}")
-        folder = Path(path) if flag == "--out" else Path(path).parent
-        made_in = next(p for p in (folder, *folder.parents) if p.exists())  # the folders made in it
-        if not made_in.is_dir() or not os.access(made_in, os.W_OK | os.X_OK):
-            raise TuneError(f"{flag} {path!r}: {str(made_in)!r} is not a folder this process can write in")
+        try:  # the study's own files are checked once the study is known (check_outputs)
+            check_output(path, flag, files=("study.json",) if flag == "--out" else ())
+        except ValueError as e:
+            raise TuneError(str(e)) from None
     if args.seed + args.seeds_per_trial - 1 > MAX_SEED:
         raise TuneError(
             f"--seed {args.seed} with --seeds-per-trial {args.seeds_per_trial}: a trial's last seed "

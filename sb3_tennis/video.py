@@ -18,6 +18,7 @@ from PIL import Image
 
 from sb3_tennis import pretrained
 from sb3_tennis.core import CourtSettings
+from sb3_tennis.run import check_output
 from sb3_tennis.score import episode_score
 from sb3_tennis.tennis import AGENTS, TennisParallelEnv
 
@@ -55,12 +56,24 @@ def load_policy(spec: str, seed: int | None = None) -> Policy:
     return policy
 
 
-def check_video_path(path: str | Path) -> Path:
-    """A GIF path, refused before any play if it is not one."""
+def check_video_path(path: str | Path, flag: str | None = None, overwrite: bool = True) -> Path:
+    """A GIF path, refused before any play if it is not one; a command's (``flag``) also if it cannot
+    be written, or if it exists and ``overwrite`` is False."""
     path = Path(path)
     if path.suffix.lower() != ".gif":
-        raise ValueError(f"video path {str(path)!r} must end in .gif")
-    return path
+        raise ValueError(f"{flag or 'video path'} {str(path)!r} must end in .gif")
+    return path if flag is None else check_output(path, flag, overwrite)
+
+
+def check_match(flags: str = "", **values: int | None) -> None:
+    """The counts of :func:`record_match` (``seed``, ``episodes``, ``fps``, ``max_steps``), named as
+    the keyword or, with ``flags="--"``, as the command's flag."""
+    low = {"seed": 0}
+    for name, value in values.items():
+        least = low.get(name, 1)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < least):
+            shown = f"--{name.replace('_', '-')}" if flags else name
+            raise ValueError(f"{shown} {value!r}: expected an integer >= {least}")
 
 
 def record_match(
@@ -77,14 +90,7 @@ def record_match(
     score is then that of the part played. Without ``env``, the court is the one the policy was
     trained on (its ``court`` attribute, see :func:`sb3_tennis.evaluate.load_court_policy`)."""
     path = check_video_path(path)
-    for name, value, low in (
-        ("seed", seed, 0),
-        ("episodes", episodes, 1),
-        ("fps", fps, 1),
-        ("max_steps", max_steps, 1),
-    ):
-        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < low):
-            raise ValueError(f"{name} {value!r}: expected an integer >= {low}")
+    check_match(seed=seed, episodes=episodes, fps=fps, max_steps=max_steps)
     court = getattr(policy, "court", None) or CourtSettings()
     env = env or TennisParallelEnv(render_mode="rgb_array", **court.kwargs())
     if env.render_mode != "rgb_array":
@@ -115,11 +121,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--episodes", type=int, default=1)
     parser.add_argument("--fps", type=int, default=20)
     parser.add_argument("--max-steps", type=int, default=None, help="cut each episode after this many steps")
+    parser.add_argument("--overwrite", action="store_true", help="replace the GIF at --out if there is one")
     args = parser.parse_args(argv)
     try:
+        check_video_path(args.out, "--out", args.overwrite)
+        check_match("--", seed=args.seed, episodes=args.episodes, fps=args.fps, max_steps=args.max_steps)
         policy = load_policy(args.policy, args.seed)
         scores = record_match(args.out, policy, args.seed, args.episodes, args.fps, max_steps=args.max_steps)
-    except ValueError as e:
+    except (ValueError, OSError) as e:
         sys.exit(f"error: {e}")
     print(f"wrote {args.out}: {len(scores)} episode(s), scores {[round(s, 2) for s in scores]}")
 

@@ -116,8 +116,15 @@ def test_bad_input_is_refused_before_any_play(tiny_runs, tmp_path):
         with pytest.raises(SystemExit, match=match):
             main([*args, "--out", str(tmp_path / "out")])
         assert not (tmp_path / "out").exists()
-    with pytest.raises(SystemExit, match="is a file"):
+    with pytest.raises(SystemExit, match=r"--out '.*file': expected a folder"):
         main([run, "--out", str(tmp_path / "file")])
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old" / "crossplay.csv").write_text("a table of the user's\n")
+    with pytest.raises(
+        SystemExit, match=r"--out: '.*crossplay.csv' exists; give another --out, or --overwrite"
+    ):
+        main([run, "--episodes", "0", "--out", str(tmp_path / "old")])  # before the other flags: no play
+    assert (tmp_path / "old" / "crossplay.csv").read_text() == "a table of the user's\n"
     with pytest.raises(ValueError, match="neither a court policy nor a run"):
         crossplay([42])
 

@@ -102,3 +102,22 @@ def test_the_torch_names_are_exported_where_they_were():
     for module in (sb3_tennis.wrappers, selfplay):
         with pytest.raises(AttributeError, match=f"module '{module.__name__}' has no attribute 'NoSuchName'"):
             module.NoSuchName  # noqa: B018
+
+
+def test_the_learning_curve_leaves_the_users_matplotlib_backend_alone(tmp_path):
+    """Reading scores imports no matplotlib, and drawing the curve (as train() does) sets no backend:
+    a notebook's inline plots or a window of render_mode="human" keep theirs."""
+    csv = tmp_path / "scores.csv"
+    csv.write_text("episode,score,mean_100\n1,0.1,0.1\n2,0.0,0.05\n")
+    out = run(
+        f"""
+import os, sys
+import sb3_tennis.plot as plot
+print("matplotlib" in sys.modules, len(plot.read_scores({str(csv)!r})["score"]))
+import matplotlib
+matplotlib.use("svg")
+plot.plot_scores({str(csv)!r}, {str(tmp_path / "scores.png")!r})
+print(matplotlib.get_backend(), os.path.getsize({str(tmp_path / "scores.png")!r}) > 0)
+"""
+    )
+    assert out.split() == ["False", "2", "svg", "True"]

@@ -1,6 +1,7 @@
 """Score tracking, rendering and match recording."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -163,3 +164,22 @@ def test_record_match_refuses_bad_arguments_before_playing(kwargs, message, tmp_
     with pytest.raises(ValueError, match=message):
         record_match(tmp_path / "m.gif", lambda obs: played.append(obs) or {}, **kwargs)
     assert not played and not (tmp_path / "m.gif").exists()
+
+
+def test_the_video_command_refuses_bad_flags_and_a_saved_file_before_loading(tmp_path, monkeypatch, capsys):
+    from sb3_tennis import video
+
+    monkeypatch.setattr(video, "load_policy", lambda *a: pytest.fail("loaded before the check"))
+    (tmp_path / "mine.gif").write_bytes(b"the user's")
+    for args, message in [
+        (["--out", "x.mp4"], "--out 'x.mp4' must end in .gif"),
+        (["--out", str(tmp_path / "m.gif"), "--max-steps", "0"], "--max-steps 0: expected an integer >= 1"),
+        (["--out", str(tmp_path / "m.gif"), "--seed", "-3"], "--seed -3: expected an integer >= 0"),
+        (["--out", str(tmp_path / "mine.gif")], "mine.gif' exists; give another --out, or --overwrite"),
+    ]:
+        with pytest.raises(SystemExit, match=re.escape(message) if "exists" not in message else message):
+            video.main(args)
+    assert (tmp_path / "mine.gif").read_bytes() == b"the user's" and not (tmp_path / "m.gif").exists()
+    monkeypatch.undo()
+    video.main(["--out", str(tmp_path / "mine.gif"), "--max-steps", "3", "--overwrite"])
+    assert Image.open(tmp_path / "mine.gif").format == "GIF" and "wrote" in capsys.readouterr().out

@@ -474,10 +474,23 @@ def test_evaluate_refuses_bad_arguments_before_playing(tmp_path, monkeypatch):
     monkeypatch.undo()
     assert len(evaluate.evaluate(evaluate.load_court_policy(out), 2, 2**32 - 2)) == 2  # the last seeds work
     monkeypatch.setattr(evaluate, "evaluate", lambda *a, **k: pytest.fail("evaluated before the check"))
-    with pytest.raises(SystemExit, match=r"video path 'x.mp4' must end in .gif"):
+    with pytest.raises(SystemExit, match=r"--video 'x.mp4' must end in .gif"):
         evaluate.main([str(out), "--video", "x.mp4"])
     with pytest.raises(SystemExit, match=r"--video-steps 0: expected an integer >= 1"):
         evaluate.main([str(out), "--video", "m.gif", "--video-steps", "0"])
+    with pytest.raises(SystemExit, match=r"--video-steps needs --video"):
+        evaluate.main([str(out), "--video-steps", "5"])
+    (tmp_path / "mine.gif").write_bytes(b"the user's")
+    with pytest.raises(
+        SystemExit, match=r"--video: '.*mine.gif' exists; give another --video, or --overwrite"
+    ):
+        evaluate.main([str(out), "--video", str(tmp_path / "mine.gif")])
+    assert (tmp_path / "mine.gif").read_bytes() == b"the user's"
+    (tmp_path / "file").write_text("")
+    with pytest.raises(
+        SystemExit, match=r"--video '.*file/m.gif': '.*file' is not a folder this process can"
+    ):
+        evaluate.main([str(out), "--video", str(tmp_path / "file" / "m.gif")])
 
 
 def test_evaluate_and_the_video_rebuild_the_court_of_the_run(tmp_path, monkeypatch):
