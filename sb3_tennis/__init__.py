@@ -1,10 +1,11 @@
 """sb3-tennis: the Unity ML-Agents 0.4 Tennis task in pure Python, for Stable-Baselines3."""
 
+import functools
 import sys
 
 import gymnasium
 
-from sb3_tennis import tennis_v0
+from sb3_tennis import tennis_v0, views
 from sb3_tennis.core import TennisCourts
 from sb3_tennis.score import ScoreTracker, episode_score
 
@@ -28,9 +29,8 @@ if "stable_baselines3" in sys.modules:
 
 # The Gymnasium views, for gym.make and rl_zoo3's --gym-packages sb3_tennis. Their options are
 # gym.make kwargs. Truncation (max_cycles, 1001 steps by default) is the env's own: no TimeLimit.
-for _name, _entry in {
-    "TennisJoint-v0": "sb3_tennis.wrappers.joint:TennisJointEnv",
-    "TennisSelfPlay-v0": "sb3_tennis.wrappers.selfplay:TennisSelfPlayEnv",
-}.items():
-    if f"sb3_tennis/{_name}" not in gymnasium.registry:
-        gymnasium.register(f"sb3_tennis/{_name}", entry_point=_entry)
+# The views that are not Gymnasium envs (a VecEnv, two learners) are registered to say what to use.
+for _view in views.REGISTRY.values():
+    if _view.env_id not in gymnasium.registry:
+        _entry = _view.env_class if _view.gym_make else functools.partial(views.refuse_gym_make, _view.env_id)
+        gymnasium.register(_view.env_id, entry_point=_entry)

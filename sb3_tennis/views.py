@@ -169,6 +169,29 @@ def get(name: str) -> View:
         raise ValueError(f"unknown view {name!r}; expected one of {list(REGISTRY)}") from None
 
 
+def not_gym_message(env_id: str, algo: str = "ddpg") -> str:
+    """Why ``gym.make`` cannot build the view ``env_id`` (one with ``gym_make`` False), and what to use."""
+    if BY_ENV_ID[env_id].models > 1:
+        return (
+            f"{env_id} is two learners, each playing a frozen copy of the other in alternating "
+            "phases: two models in one run, which rl_zoo3 (one model per run) cannot express. Train it "
+            f"with the project's command, which reads the same entry: python -m sb3_tennis.train "
+            f"--view independent --algo {algo} [--config zoo_configs/{algo}.yml]"
+        )
+    return (
+        f"{env_id} is a VecEnv (two rows per court, one model for both rackets), not a gym.Env: "
+        "gym.make cannot build it. Train, enjoy or record it with `python -m sb3_tennis.zoo "
+        "train|enjoy|record_video ...`, or build sb3_tennis.wrappers.TennisSharedVecEnv yourself."
+    )
+
+
+def refuse_gym_make(env_id: str, **kwargs: Any) -> Any:
+    """The entry point registered for a view that is not a Gymnasium env: it says what to use."""
+    import gymnasium
+
+    raise gymnasium.error.Error(not_gym_message(env_id))
+
+
 def of_env_id(env_id: str) -> View | None:
     """The view registered under ``env_id`` (None: not a view of this project)."""
     return BY_ENV_ID.get(env_id)

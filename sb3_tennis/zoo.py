@@ -19,7 +19,7 @@ adds, for the duration of the command:
   env id :class:`TennisExperimentManager` and :func:`create_test_env` build a
   :class:`~sb3_tennis.wrappers.TennisSharedVecEnv` instead (through the project's own
   :func:`sb3_tennis.train.make_env`, in a ``VecMonitor``) and leave everything else to rl_zoo3. The
-  gym id is registered with an entry point that explains this if ``gym.make`` is tried. Training runs
+  gym id (registered by ``import sb3_tennis``) explains this if ``gym.make`` is tried. Training runs
   ``env_kwargs.n_courts`` courts; enjoy and record_video play ``--n-envs`` rows (``--n-envs`` / 2
   courts; enjoy plays at least one court and prints each episode's Tennis score).
 - **entries by name**: ``--conf-file FILE.yml:NAME`` trains the entry ``NAME`` (the seed report's
@@ -55,7 +55,6 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import rl_zoo3.enjoy
 import rl_zoo3.train
@@ -76,41 +75,11 @@ COMMANDS = ("train", "enjoy", "record_video")
 SCHEDULE_KEYS = ("learning_rate",)  # the keys rl_zoo3 turns into schedules for DDPG/TD3-like algorithms
 
 
-def independent_message(algo: str = "ddpg") -> str:
-    return (
-        f"{INDEPENDENT_ID} is two learners, each playing a frozen copy of the other in alternating "
-        "phases: two models in one run, which rl_zoo3 (one model per run) cannot express. Train it "
-        f"with the project's command, which reads the same entry: python -m sb3_tennis.train "
-        f"--view independent --algo {algo} [--config zoo_configs/{algo}.yml]"
-    )
-
-
-def _shared_view(**kwargs: Any) -> gym.Env:
-    raise gym.error.Error(
-        f"{SHARED_ID} is a VecEnv (two rows per court, one model for both rackets), not a gym.Env: "
-        "gym.make cannot build it. Train, enjoy or record it with `python -m sb3_tennis.zoo "
-        "train|enjoy|record_video ...`, or build sb3_tennis.wrappers.TennisSharedVecEnv yourself."
-    )
-
-
-def _independent_view(**kwargs: Any) -> gym.Env:
-    raise gym.error.Error(independent_message())
-
-
-def register_envs() -> None:
-    """Register the two views that are not Gymnasium envs under their ids (rl_zoo3 looks every env id
-    up in the registry); ``gym.make`` on them explains what to use instead."""
-    for env_id, entry_point in ((SHARED_ID, _shared_view), (INDEPENDENT_ID, _independent_view)):
-        if env_id not in gym.registry:
-            gym.register(env_id, entry_point=entry_point)
-
-
 @contextlib.contextmanager
 def registered() -> Iterator[list[str]]:
     """Inside: the project's algorithms in rl_zoo3's ``ALGOS``, and rl_zoo3 building the shared view
     (``rl_zoo3.train.ExperimentManager`` is :class:`TennisExperimentManager`, ``create_test_env`` is
     :func:`create_test_env`). Everything is put back on exit. Yields the algorithms added."""
-    register_envs()
     algos = rl_zoo3.utils.ALGOS  # the one dict that rl_zoo3's train, enjoy and record_video read
     added = [name for name in algorithms() if name not in algos]
     patches = [
@@ -288,7 +257,7 @@ def main(argv: list[str] | None = None) -> None:
     except ValueError as e:
         sys.exit(f"error: {e}")
     if opts.env in NOT_GYM and opts.env not in ONE_MODEL:
-        sys.exit(f"error: {independent_message(opts.algo)}")
+        sys.exit(f"error: {views.not_gym_message(opts.env, opts.algo)}")
     if command == "train":
         path, name = split_entry_spec(opts.conf_file)
         if name is not None and opts.env is None:

@@ -121,3 +121,28 @@ print(matplotlib.get_backend(), os.path.getsize({str(tmp_path / "scores.png")!r}
 """
     )
     assert out.split() == ["False", "2", "svg", "True"]
+
+
+def test_the_views_that_are_not_gymnasium_envs_say_so_after_a_plain_import():
+    """gym.make on the shared or independent view's id explains what to use, without rl_zoo3, torch or
+    SB3 (rather than Gymnasium's "doesn't exist")."""
+    out = run(
+        BLOCK
+        + """
+import gymnasium as gym
+import sb3_tennis
+for env_id in ("sb3_tennis/TennisShared-v0", "sb3_tennis/TennisIndependent-v0"):
+    try:
+        gym.make(env_id)
+    except gym.error.Error as e:
+        print(type(e).__name__, "|", str(e).split(":")[0])
+print("rl_zoo3" in sys.modules)
+"""
+    )
+    assert out.splitlines() == [
+        "Error | sb3_tennis/TennisShared-v0 is a VecEnv (two rows per court, one model for both rackets), "
+        "not a gym.Env",
+        "Error | sb3_tennis/TennisIndependent-v0 is two learners, each playing a frozen copy of the other in "
+        "alternating phases",
+        "False",
+    ]

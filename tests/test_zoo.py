@@ -236,7 +236,6 @@ def test_bad_keys_and_unsafe_expressions_are_refused_before_training(tmp_path):
 
 
 def test_registration_is_scoped_and_the_non_gym_views_explain_themselves():
-    zoo.register_envs()
     with pytest.raises(gym.error.Error, match="VecEnv.*sb3_tennis.zoo"):
         gym.make(ENV_IDS["shared"])
     with pytest.raises(gym.error.Error, match="python -m sb3_tennis.train --view independent"):
