@@ -133,7 +133,7 @@ def check_courts(episodes: int, seed: int, flags: str = "") -> None:
 
 
 def evaluate(
-    policy: CourtPolicy, episodes: int = 100, seed: int = 0, court: CourtSettings | None = None
+    policy: CourtPolicy, episodes: int = EPISODES, seed: int = SEED, court: CourtSettings | None = None
 ) -> list[float]:
     """Scores of ``episodes`` episodes, one per court, played side by side on ``court`` (default: the
     one the policy was trained on, see :func:`load_court_policy`, else the default court)."""
@@ -189,8 +189,8 @@ def main(argv: list[str] | None = None) -> None:
     result = {
         "episodes": len(scores),
         "mean_score": round(float(np.mean(scores)), 4),
-        "min": min(scores),
-        "max": max(scores),
+        "min": round(min(scores), 4),
+        "max": round(max(scores), 4),
         "solved": len(scores) >= SOLVED_WINDOW and reaches(float(np.mean(scores))),  # over 100 episodes
         "court": (court_of(policy) or CourtSettings()).kwargs(),
     }

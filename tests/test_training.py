@@ -493,6 +493,22 @@ def test_evaluate_refuses_bad_arguments_before_playing(tmp_path, monkeypatch):
         evaluate.main([str(out), "--video", str(tmp_path / "file" / "m.gif")])
 
 
+def test_evaluate_in_python_plays_the_episodes_of_the_command(tmp_path, capsys):
+    """evaluate()'s defaults are the command's (100 episodes, seed 12345): the same numbers."""
+    from sb3_tennis import evaluate
+
+    out = tmp_path / "run"
+    train(Setup(view="joint", algo="ddpg", config=tiny_config(tmp_path), total_timesteps=100), out,
+          progress_bar=False, verbose=0)  # fmt: skip
+    scores = evaluate.evaluate(evaluate.load_court_policy(out))
+    evaluate.main([str(out)])
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["episodes"] == len(scores) == 100
+    assert printed["mean_score"] == round(float(np.mean(scores)), 4) and printed["max"] == round(
+        max(scores), 4
+    )
+
+
 def test_evaluate_and_the_video_rebuild_the_court_of_the_run(tmp_path, monkeypatch):
     """A run trained on another court is evaluated and filmed on that court, not on the default one."""
     from sb3_tennis import core, evaluate, video
