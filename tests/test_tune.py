@@ -581,18 +581,23 @@ class NanEpisodeScores(BaseCallback):
         return True
 
 
+def sample_with_callback(monkeypatch, callback: str) -> None:
+    """TD3's sampled trials with one more callback of the entry, ``callback`` (a test's, trusted)."""
+    sample = tuning.SAMPLE_PARAMS["td3"]
+
+    def sample_and_add(trial, view):
+        params = sample(trial, view)
+        params["callback"].append(callback)
+        return params
+
+    monkeypatch.setitem(tuning.SAMPLE_PARAMS, "td3", sample_and_add)
+    monkeypatch.setattr(config, "TRUSTED_PACKAGES", (*config.TRUSTED_PACKAGES, "tests"))
+
+
 def test_a_run_whose_episode_score_is_nan_is_a_pruned_trial(tmp_path, monkeypatch, capsys):
     """Pruned, as a diverged run, before the training command's score callback refuses the score."""
     monkeypatch.chdir(tmp_path)
-    sample = tuning.SAMPLE_PARAMS["td3"]
-
-    def sample_nan_scores(trial, view):
-        params = sample(trial, view)
-        params["callback"].append("tests.test_tune.NanEpisodeScores")
-        return params
-
-    monkeypatch.setitem(tuning.SAMPLE_PARAMS, "td3", sample_nan_scores)
-    monkeypatch.setattr(config, "TRUSTED_PACKAGES", (*config.TRUSTED_PACKAGES, "tests"))  # its callback's
+    sample_with_callback(monkeypatch, "tests.test_tune.NanEpisodeScores")
     argv = ["--n-trials", "1", "--pruner", "none", "--n-timesteps", "2000", "--no-progress-bar", *ONE_SEED]
     (trial,) = load(tmp_path, tuning.main(argv)).trials
     assert trial.state == TrialState.PRUNED and "error" not in trial.user_attrs
@@ -1039,15 +1044,7 @@ def test_a_journal_trial_whose_worker_was_killed_is_failed_and_redone(tmp_path, 
 
 def test_a_trial_that_fails_before_its_first_episode_shows_the_real_error(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    sample = tuning.SAMPLE_PARAMS["td3"]
-
-    def sample_and_fail(trial, view):
-        params = sample(trial, view)
-        params["callback"].append("tests.conftest.FailBeforeTraining")
-        return params
-
-    monkeypatch.setitem(tuning.SAMPLE_PARAMS, "td3", sample_and_fail)
-    monkeypatch.setattr(config, "TRUSTED_PACKAGES", (*config.TRUSTED_PACKAGES, "tests"))  # its callback's
+    sample_with_callback(monkeypatch, "tests.conftest.FailBeforeTraining")
     summary = tuning.main(["--n-trials", "1", "--pruner", "none", *FAST])
     (trial,) = load(tmp_path, summary).trials
     assert trial.state == TrialState.FAIL
