@@ -41,17 +41,18 @@ import optuna
 from benchmarks.matrix import BY_NAME, CSV_COLUMNS, BenchSetup, Caps, launch, read_run, run_dir
 from sb3_tennis.plot import read_scores
 from sb3_tennis.storages import (
+    MAX_RETRY,
     fail_dead_workers,
     heartbeat_enabled,
     mark_worker,
     requeued,
     retry_trial,
+    wait_for_user_attr,
 )
 from sb3_tennis.train import Interrupted, stop_signals
 
 DEFAULT_STUDY = "tennis-matrix"
 POLL_SECONDS = 5.0  # how often a worker with nothing to do looks for a dead worker's run
-MAX_RETRY = 3  # copies queued of a run that failed, as of a dead worker's (sb3_tennis.storages)
 SETTINGS_WAIT = 10.0  # seconds a worker waits for a study's creator to record the settings
 TrialState = optuna.trial.TrialState
 
@@ -121,7 +122,7 @@ def open_matrix(
             study.set_user_attr("matrix", settings)  # the creator records the settings
         except optuna.exceptions.DuplicatedStudyError:
             study = optuna.load_study(storage=storage, study_name=study_name, sampler=sampler)
-    recorded = _recorded_settings(study)
+    recorded = wait_for_user_attr(study, "matrix", SETTINGS_WAIT)
     if recorded is None and study.get_trials(deepcopy=False):
         raise ValueError(f"study {study_name!r} holds trials but no matrix settings: it is not a matrix "
                          "study (tune.py's?); use another --study-name")  # fmt: skip
@@ -136,17 +137,6 @@ def open_matrix(
         raise ValueError(f"study {study_name!r} was created with other settings ({shown}): "
                          "start this worker with the study's, or use another --study-name")  # fmt: skip
     return study
-
-
-def _recorded_settings(study: optuna.Study, wait: float = SETTINGS_WAIT) -> dict[str, Any] | None:
-    """The study's matrix settings, waiting up to ``wait`` seconds for a worker that has just
-    created the study to record them."""
-    deadline = time.monotonic() + wait
-    while True:
-        recorded = study._storage.get_study_user_attrs(study._study_id).get("matrix")
-        if recorded is not None or time.monotonic() >= deadline:
-            return recorded
-        time.sleep(0.5)
 
 
 def entry_changes(recorded: dict[str, dict[str, Any]], current: dict[str, dict[str, Any]]) -> str:

@@ -50,8 +50,27 @@ def mark_worker(trial: optuna.Trial) -> None:
     trial.set_user_attr("worker_started", process_started(os.getpid()))
 
 
+MAX_RETRY = 3  # copies queued of a trial whose worker died, or whose run failed
+
+
+def wait_for_user_attr(study: optuna.Study, key: str, seconds: float) -> Any:
+    """The study's user attribute ``key``; for a study without it and without trials, the one its
+    creator records within ``seconds`` (a worker that joined as the study was being created), if any.
+    A study's creator records it before any trial."""
+    deadline = time.monotonic() + seconds
+    while True:
+        has_trials = bool(study.get_trials(deepcopy=False))  # before the attrs: they come first
+        value = study.user_attrs.get(key)
+        if value is not None or has_trials or time.monotonic() >= deadline:
+            return value
+        time.sleep(0.2)
+
+
 def open_storage(
-    spec: str, heartbeat_interval: int = 30, grace_period: int | None = None, max_retry: int | None = 3
+    spec: str,
+    heartbeat_interval: int = 30,
+    grace_period: int | None = None,
+    max_retry: int | None = MAX_RETRY,
 ) -> optuna.storages.BaseStorage:
     """A journal file (a path), or a database URL checked to be reachable first. A trial of a
     database is stale once it has sent no heartbeat for ``grace_period`` seconds (default
@@ -159,7 +178,9 @@ def heartbeat_enabled(storage: optuna.storages.BaseStorage) -> bool:
 RUN_ATTRS = ("worker", "worker_started", "runs", "solved", "error", "pruned", "row", "scores")
 
 
-def retry_trial(study: optuna.Study, trial: optuna.trial.FrozenTrial, max_retry: int | None = 3) -> bool:
+def retry_trial(
+    study: optuna.Study, trial: optuna.trial.FrozenTrial, max_retry: int | None = MAX_RETRY
+) -> bool:
     """Queue a copy of a FAIL trial (its parameters, its user attributes but what its run recorded,
     ``RUN_ATTRS``), as Optuna's ``RetryHeartbeatStaleTrialCallback`` does: the copy's
     ``system_attrs["failed_trial"]`` is the first trial of the series, ``"retry_history"`` the
@@ -188,7 +209,7 @@ def requeued(queued: bool, max_retry: int | None) -> str:
 
 
 def fail_dead_workers(
-    study: optuna.Study, storage: optuna.storages.BaseStorage, max_retry: int | None = 3
+    study: optuna.Study, storage: optuna.storages.BaseStorage, max_retry: int | None = MAX_RETRY
 ) -> dict[int, bool]:
     """A storage without heartbeats (a journal file): the RUNNING trials of worker processes of this
     machine that are gone (``user_attrs["worker"]``, ``host:pid``) become FAIL and are queued again

@@ -70,6 +70,7 @@ from sb3_tennis.callbacks import UPDATE_CALLBACKS, ActionNoiseCallback, callback
 from sb3_tennis.run import Run, check_output
 from sb3_tennis.score import SOLVED_MEAN, ScoreTracker
 from sb3_tennis.storages import (
+    MAX_RETRY,
     fail_dead_workers,
     heartbeat_enabled,
     mark_worker,
@@ -78,6 +79,7 @@ from sb3_tennis.storages import (
     retry_trial,
     shown_storage,
     storage_file,
+    wait_for_user_attr,
     worker_name,
 )
 from sb3_tennis.train import (
@@ -683,7 +685,7 @@ def open_study(
         raise TuneError(
             f"study {name!r} exists and maximises; tune.py's studies minimise: pick another --study-name"
         )
-    stored = None if created else wait_for_setup(study)
+    stored = None if created else wait_for_user_attr(study, "setup", SETUP_WAIT)
     if stored is None:
         if setup is None:
             raise TuneError(
@@ -726,18 +728,6 @@ def trials_first_seed(study: optuna.Study, default: int | None) -> int | None:
         if runs := trial.user_attrs.get("runs"):
             return int(runs[0]["seed"])
     return default
-
-
-def wait_for_setup(study: optuna.Study, seconds: float | None = None) -> dict[str, Any] | None:
-    """The setup a study recorded; for a study without one and without trials, the one its creator
-    records within ``seconds`` (default ``SETUP_WAIT``), if any."""
-    deadline = time.monotonic() + (SETUP_WAIT if seconds is None else seconds)
-    while True:
-        has_trials = bool(study.get_trials(deepcopy=False))  # before the attrs: tune.py sets them first
-        stored = study.user_attrs.get("setup")
-        if stored is not None or has_trials or time.monotonic() >= deadline:
-            return stored
-        time.sleep(0.2)
 
 
 def setup_changes(old: dict[str, Any], new: dict[str, Any]) -> str:
@@ -991,9 +981,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--max-retry",
         type=int,
-        default=3,
+        default=MAX_RETRY,
         help="retries of a trial whose worker died (a stale heartbeat on a database; a gone process of "
-        "this machine on a journal) or that Ctrl-C/SIGTERM cut short (default 3)",
+        "this machine on a journal) or that Ctrl-C/SIGTERM cut short (default %(default)s)",
     )
     p.add_argument("--no-progress-bar", action="store_true")
     return p  # fmt: skip
