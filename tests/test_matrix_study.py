@@ -247,7 +247,8 @@ def test_a_second_copy_of_a_finished_run_runs_nothing_and_counts_as_no_run(tmp_p
     ]
 
 
-def test_a_study_of_another_kind_is_refused_and_a_folder_of_other_caps_is_not_counted(tmp_path):
+def test_a_study_of_another_kind_is_refused_and_a_folder_of_other_caps_is_not_counted(tmp_path, monkeypatch):
+    monkeypatch.setattr(ms, "SETTINGS_WAIT", 0.3)  # the empty study below: after the wait, ours
     storage = storages.open_storage(str(tmp_path / "journal.log"))
     other = optuna.create_study(study_name="m", storage=storage)
     other.optimize(lambda t: t.suggest_float("x", 0, 1), n_trials=1)  # a tune.py-like study
