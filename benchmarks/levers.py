@@ -13,9 +13,11 @@ after ``--cap-episodes`` episodes or after ``--cap-seconds`` of training; one li
 appended to ``<out>/levers.csv``. A run killed before its line (Ctrl-C, SIGTERM, SIGKILL) is
 continued from its last complete checkpoint by the next command that names it, with the caps given
 then; its line counts the times (``resumes``): a resumed run plays new episodes from its
-checkpoint, so it is not the uninterrupted run of its seed. Runs on one core each (``train`` sets
-one torch thread), so two can share this 2-core machine; their wall-clocks are then comparable with
-each other, not with a run on an idle machine.
+checkpoint, so it is not the uninterrupted run of its seed. A run that finished but was killed
+before its line gets its line from its ``summary.json``, without training. A variant or seed named
+twice runs once, and a run whose line another process wrote meanwhile is skipped. Runs on one core
+each (``train`` sets one torch thread), so two can share this 2-core machine; their wall-clocks are
+then comparable with each other, not with a run on an idle machine.
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ from sb3_tennis.train import Setup, train, zoo_config_path  # noqa: E402
 DEFAULT_OUT = ROOT / "benchmarks" / "results-levers"
 COLUMNS = (
     "variant", "seed", "solved_at", "episodes", "env_steps", "timesteps", "gradient_steps", "wall_clock",
-    "best_mean", "machine", "resumes",
+    "best_mean", "stopped_by", "cap_episodes", "cap_seconds", "machine", "resumes",
 )  # fmt: skip
 COURSE_NOISE = {"noise_type": "course-ou", "sigma": 0.1, "theta": 0.15}
 
@@ -215,10 +217,17 @@ def run_variant(name: str, seed: int, out: Path, cap_episodes: int, cap_seconds:
     resumes_txt = folder / "resumes.txt"
     resumes = int(resumes_txt.read_text()) if resumes_txt.exists() else 0
     caps = {"total_timesteps": 10**8, "max_episodes": cap_episodes, "max_seconds": cap_seconds}
-    if Run(folder).state_json.exists():  # killed before its row: on from its last complete checkpoint
+    summary = Run(folder).summary()  # finished, and killed before its row: the row, nothing to train
+    if summary is not None:
+        cap_episodes, cap_seconds = (Run(folder).setup().get(k) for k in ("max_episodes", "max_seconds"))
+    elif Run(folder).state_json.exists():  # killed before its row: on from its last complete checkpoint
+        atomic_write(resumes_txt, str(resumes + 1).encode())  # before: a run killed again counts it
+        try:
+            summary = train(Setup(**caps), resume=folder, progress_bar=False, verbose=0)
+        except ValueError:  # refused (another process holds it, a bad checkpoint): no resume happened
+            atomic_write(resumes_txt, str(resumes).encode())
+            raise
         resumes += 1
-        atomic_write(resumes_txt, str(resumes).encode())
-        summary = train(Setup(**caps), resume=folder, progress_bar=False, verbose=0)
     else:
         config = folder / "variant.yml"
         overrides = dict(VARIANTS[name])
@@ -231,7 +240,9 @@ def run_variant(name: str, seed: int, out: Path, cap_episodes: int, cap_seconds:
         setup = Setup(view, algo, obs, seed=seed, config=f"{config}:{name}", **caps)
         # a folder without a checkpoint holds nothing to keep (a run killed while it started)
         summary = train(setup, out=folder, overwrite=True, progress_bar=False, verbose=0)
-    row = {"variant": name, "seed": seed, **{k: summary.get(k) for k in COLUMNS[2:-1]}, "resumes": resumes}
+    caps_row = {"cap_episodes": cap_episodes, "cap_seconds": cap_seconds}
+    row = {"variant": name, "seed": seed, **{k: summary.get(k) for k in COLUMNS[2:-1]}, **caps_row}
+    row["resumes"] = resumes
     append_row(out / "levers.csv", row)
     return row
 
@@ -315,7 +326,9 @@ def table(rows: list[dict[str, str]]) -> str:
 def rank(rows: list[dict[str, str]], variants: list[str], reps: int | None = None) -> str:
     """The comparison's ranking (``benchmarks.stats``: rliable's IQM of court steps to solve with
     bootstrap intervals, the probability of improvement) of the given variants' runs; a run that
-    another machine reproduced (the same seed, episodes and steps) counts once."""
+    another machine reproduced (the same seed, episodes and steps) counts once. Where the runs left
+    come from several CPUs, each variant is ranked once per CPU (``name (CPU)``), as ``table`` splits
+    them: a seed takes another course on another CPU."""
     from benchmarks import stats
 
     missing = [v for v in variants if not any(r["variant"] == v for r in rows)]
@@ -323,17 +336,23 @@ def rank(rows: list[dict[str, str]], variants: list[str], reps: int | None = Non
         without = f" ({', '.join(missing)}: no runs in levers.csv)" if missing else ""
         raise ValueError(f"--rank takes two or more variants with runs; got {variants}{without}")
     same_run = lambda r: (r["variant"], r["seed"], r["solved_at"], r["env_steps"], r.get("gradient_steps"))  # noqa: E731
-    unique = {same_run(r): r for r in rows if r["variant"] in variants}  # a run reproduced elsewhere: once
+    unique = {}
+    for r in rows:  # a run reproduced elsewhere: once, the first
+        if r["variant"] in variants:
+            unique.setdefault(same_run(r), r)
+    by_cpu = len({cpu(r) for r in unique.values()}) > 1
+    setup = lambda r: f"{r['variant']} ({cpu(r) or 'not recorded'})" if by_cpu else r["variant"]  # noqa: E731
     runs = [
         {
-            "setup": r["variant"],
+            "setup": setup(r),
             "solved": bool(r["solved_at"]),
             "env_steps_to_solve": float(r["env_steps"]) if r["solved_at"] else None,
             "env_steps": float(r["env_steps"]),
         }
         for r in unique.values()
     ]
-    return stats.markdown(stats.ranking(runs, variants, reps))
+    order = list(dict.fromkeys(setup(r) for v in variants for r in unique.values() if r["variant"] == v))
+    return stats.markdown(stats.ranking(runs, order, reps))
 
 
 def check_arguments(args: argparse.Namespace) -> None:
@@ -366,25 +385,30 @@ def main(argv: list[str] | None = None) -> None:
         "--rank", action="store_true", help="rank the variants given by court steps to solve (rliable)"
     )
     args = parser.parse_args(argv)
+    args.variants, args.seed = list(dict.fromkeys(args.variants)), list(dict.fromkeys(args.seed))
+    csv_path = Path(args.out, "levers.csv")
+    if (args.report or args.rank) and not csv_path.is_file():
+        parser.error(f"no levers.csv in --out {args.out}: no run recorded there yet")
+    if not (args.list or args.report or args.rank or args.variants):
+        parser.error("name the variants to run (--list shows them), or give --list, --report or --rank")
     if args.list:
         for name, overrides in VARIANTS.items():
             print(f"{name:26} {overrides}")
         return
     if args.report:
-        print(table(read_csv(Path(args.out, "levers.csv"))), end="")
+        print(table(read_csv(csv_path)), end="")
         return
     if args.rank:
         try:
-            print(rank(read_csv(Path(args.out, "levers.csv")), args.variants), end="")
+            print(rank(read_csv(csv_path), args.variants), end="")
         except ValueError as e:
             sys.exit(f"error: {e}")
         return
     try:
         check_arguments(args)
-        done = done_runs(args.out)
         for name in args.variants:
             for seed in args.seed:
-                if (name, seed) in done:
+                if (name, seed) in done_runs(args.out):  # read again: another process may have written it
                     print(f"{name} seed {seed}: in {args.out / 'levers.csv'} already, skipped", flush=True)
                     continue
                 print(run_variant(name, seed, args.out, args.cap_episodes, args.cap_seconds), flush=True)

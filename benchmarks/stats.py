@@ -10,12 +10,23 @@ convention, not a bound: an unsolved run's true court steps to solve are only kn
 it played, and the censor value moves with the slowest run of the comparison, so IQMs compare within
 one publication, not across two. One task (Tennis), so the stratified bootstrap resamples runs
 within each setup.
+
+The verdict between two setups is the exact permutation Mann-Whitney test of their runs (scipy; all
+orderings up to ``PERMUTATIONS``, else that many draws), two-sided, its p-values adjusted for the
+number of pairs in the table (Benjamini-Hochberg, ``scipy.stats.false_discovery_control``):
+significant when the adjusted p is under ``ALPHA``. The bootstrap interval of the probability of
+improvement says how large the difference is; with a handful of runs a resample of two separated
+setups always separates them, so that interval alone would call 4 runs against 3 significant where
+no test of 7 runs can (the smallest two-sided p there is 2/35). A setup with fewer than
+``MIN_RUNS`` runs is listed, not ranked: rliable's IQM of 3 runs trims nothing (it is their mean),
+so its place would depend on the censor value.
 """
 
 from __future__ import annotations
 
+import contextlib
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +36,9 @@ CONFIDENCE = 0.95
 REPS = 2_000  # bootstrap resamples of the aggregates (as rliable's own profiles)
 POI_REPS = 1_000  # of the probability of improvement (a Mann-Whitney U test per resample)
 PROFILE_POINTS = 60
-MIN_RUNS = 3  # runs per setup below which a bootstrap interval says nothing: no verdict
+MIN_RUNS = 4  # runs per setup below which a setup is listed, not ranked, and no pair gets a verdict
+ALPHA = 0.05  # of the adjusted p-value
+PERMUTATIONS = 20_000  # exact test up to this many orderings of two setups' runs (10 against 7: 19,448)
 
 
 def _rliable():
@@ -34,10 +47,22 @@ def _rliable():
     return library, metrics
 
 
+@contextlib.contextmanager
+def _seeded(seed: int) -> Iterator[None]:
+    """numpy's global generator seeded for the block, then restored: rliable's bootstrap draws from
+    it (``np.random.choice``), whatever generator it is given."""
+    state = np.random.get_state()  # noqa: NPY002
+    np.random.seed(seed)  # noqa: NPY002
+    try:
+        yield
+    finally:
+        np.random.set_state(state)  # noqa: NPY002
+
+
 def _interval_estimates(scores: dict[str, Any], func: Any, reps: int, seed: int) -> tuple[dict, dict]:
     """rliable's stratified bootstrap, reproducible by ``seed``."""
     library, _ = _rliable()
-    with warnings.catch_warnings():  # arch deprecates the RandomState that rliable hands it
+    with _seeded(seed), warnings.catch_warnings():  # arch deprecates the RandomState rliable hands it
         warnings.simplefilter("ignore", FutureWarning)
         return library.get_interval_estimates(
             scores,
@@ -95,24 +120,31 @@ def improvement(
     scores: dict[str, np.ndarray], pairs: Sequence[tuple[str, str]], reps: int | None = None, seed: int = 0
 ) -> dict[tuple[str, str], dict[str, Any]]:
     """P(X < Y): the probability that a run of setup X solves in fewer court steps than a run of Y
-    (rliable's probability of improvement on negated steps), with its 95% interval; ``significant``
-    when the interval excludes 0.5, None (no verdict) when a setup has fewer than ``MIN_RUNS`` runs
-    (``reps`` resamples, default ``POI_REPS``)."""
+    (rliable's probability of improvement on negated steps) with its 95% interval (``reps``
+    resamples, default ``POI_REPS``); ``p_value``, the exact Mann-Whitney test's two-sided p, and
+    ``adjusted``, that p adjusted over ``pairs`` (Benjamini-Hochberg); ``significant`` when the
+    adjusted p is under ``ALPHA``. A pair with a setup of fewer than ``MIN_RUNS`` runs gets no
+    p-value and no verdict (None)."""
+    from scipy import stats as scipy_stats
+
     _, metrics = _rliable()
     reps = reps or POI_REPS
     data = {f"{x},{y}": (-scores[x], -scores[y]) for x, y in pairs}
     points, intervals = _interval_estimates(data, metrics.probability_of_improvement, reps, seed)
+    tested = [(x, y) for x, y in pairs if min(len(scores[x]), len(scores[y])) >= MIN_RUNS]
+    method = scipy_stats.PermutationMethod(n_resamples=PERMUTATIONS, rng=np.random.default_rng(seed))
+    p_values = [
+        scipy_stats.mannwhitneyu(scores[x], scores[y], method=method).pvalue.item() for x, y in tested
+    ]
+    adjusted = dict(zip(tested, scipy_stats.false_discovery_control(p_values))) if tested else {}
     out = {}
+    for (x, y), p in zip(tested, p_values):
+        out[x, y] = {"p_value": p, "adjusted": float(adjusted[x, y]), "significant": adjusted[x, y] < ALPHA}
     for x, y in pairs:
         low, high = (float(v) for v in intervals[f"{x},{y}"].ravel())
-        out[x, y] = {
-            "p": float(points[f"{x},{y}"]),
-            "ci": (low, high),
-            "significant": (low > 0.5 or high < 0.5)
-            if min(len(scores[x]), len(scores[y])) >= MIN_RUNS
-            else None,
-        }
-    return out
+        verdict = out.get((x, y), {"p_value": None, "adjusted": None, "significant": None})
+        out[x, y] = {"p": float(points[f"{x},{y}"]), "ci": (low, high), **verdict}
+    return {pair: out[pair] for pair in pairs}
 
 
 def profiles(
@@ -122,24 +154,25 @@ def profiles(
     with 95% intervals (rliable's performance profile of the negated steps)."""
     library, _ = _rliable()
     reps = reps or REPS
-    np.random.seed(seed)  # noqa: NPY002  (create_performance_profile bootstraps with numpy's global one)
     negated = {name: -s for name, s in scores.items()}
-    # rliable counts -steps > -(tau + 0.5), which for whole court steps is steps <= tau
-    profile, cis = library.create_performance_profile(negated, -(taus + 0.5), reps=reps)
-    return profile, cis
+    with _seeded(seed):  # rliable counts -steps > -(tau + 0.5): for whole court steps, steps <= tau
+        return library.create_performance_profile(negated, -(taus + 0.5), reps=reps)
 
 
 def ranking(rows: Sequence[dict[str, Any]], order: Sequence[str], reps: int | None = None) -> dict[str, Any]:
-    """The setups by IQM (best first), their aggregates, and the probability of improvement of each
-    over the next one and of the best over every other."""
+    """The setups of ``MIN_RUNS`` runs or more by IQM (best first), then the others (``unranked``),
+    the aggregates of all, and the probability of improvement of each ranked setup over the next
+    one and of the best over every other."""
     scores = steps_to_solve(rows, order)
     agg = aggregates(scores, reps)
-    ranked = sorted(agg, key=lambda n: (agg[n]["iqm"], order.index(n)))
+    by_iqm = sorted(agg, key=lambda n: (agg[n]["iqm"], order.index(n)))
+    ranked = [n for n in by_iqm if agg[n]["runs"] >= MIN_RUNS]
     pairs = list(zip(ranked, ranked[1:]))
     pairs += [(ranked[0], other) for other in ranked[2:]]
     return {
         "censor": censor(rows),
         "ranked": ranked,
+        "unranked": [n for n in by_iqm if n not in ranked],
         "aggregates": agg,
         "improvement": improvement(scores, pairs, reps and min(reps, POI_REPS)) if pairs else {},
     }
@@ -150,9 +183,9 @@ def _steps(value: float) -> str:
 
 
 def markdown(result: dict[str, Any]) -> str:
-    """The ranking as Markdown: a table of IQMs and medians with intervals, then a sentence per
-    neighbouring pair saying whether the difference is significant."""
-    agg, cap = result["aggregates"], result["censor"]
+    """The ranking as Markdown: a table of IQMs and medians with intervals (setups of too few runs
+    last, unranked), then a table of the pairs compared, with their test and verdict."""
+    agg, cap, ranked = result["aggregates"], result["censor"], result["ranked"]
     lines = [
         f"Court steps to solve (unsolved runs count as {_steps(cap)}, one more than any run played: "
         "they rank behind every solved run, a convention that compares within this table only); "
@@ -161,19 +194,31 @@ def markdown(result: dict[str, Any]) -> str:
         "| rank | setup | runs | IQM court steps (95% CI) | median court steps (95% CI) |",
         "|---:|---|---:|---:|---:|",
     ]
-    for name in result["ranked"]:
+    for name in ranked + result.get("unranked", []):
         a = agg[name]
-        i = 1 + sum(agg[other]["iqm"] < a["iqm"] for other in agg)  # setups of one IQM share a rank
+        # setups of one IQM share a rank
+        i = 1 + sum(agg[other]["iqm"] < a["iqm"] for other in ranked) if name in ranked else "-"
         iqm = f"{_steps(a['iqm'])} ({_steps(a['iqm_ci'][0])}-{_steps(a['iqm_ci'][1])})"
         med = f"{_steps(a['median'])} ({_steps(a['median_ci'][0])}-{_steps(a['median_ci'][1])})"
         lines.append(f"| {i} | {name} | {a['runs']} | {iqm} | {med} |")
-    lines += ["", "Probability that a run of X solves in fewer court steps than a run of Y:", ""]
-    lines += ["| X | Y | P(X faster) (95% CI) | significant |", "|---|---|---:|---|"]
+    if result.get("unranked"):
+        lines += ["", f"Setups of fewer than {MIN_RUNS} runs (-) are listed, not ranked or compared."]
+    lines += [
+        "",
+        "Probability that a run of X solves in fewer court steps than a run of Y (bootstrap interval), "
+        "and the exact Mann-Whitney test's two-sided p, adjusted over the table's pairs "
+        f"(Benjamini-Hochberg; significant under {ALPHA}):",
+        "",
+        "| X | Y | P(X faster) (95% CI) | p | adjusted p | significant |",
+        "|---|---|---:|---:|---:|---|",
+    ]
     for (x, y), p in result["improvement"].items():
         verdict = {True: "yes", False: "no: indistinguishable", None: f"too few runs (under {MIN_RUNS})"}[
             p["significant"]
         ]
-        lines.append(f"| {x} | {y} | {p['p']:.2f} ({p['ci'][0]:.2f}-{p['ci'][1]:.2f}) | {verdict} |")
+        tests = " | ".join(f"{p[k]:.3f}" if p[k] is not None else "-" for k in ("p_value", "adjusted"))
+        poi = f"{p['p']:.2f} ({p['ci'][0]:.2f}-{p['ci'][1]:.2f})"
+        lines.append(f"| {x} | {y} | {poi} | {tests} | {verdict} |")
     return "\n".join(lines) + "\n"
 
 
@@ -194,11 +239,11 @@ def plot(
 
     folder = Path(folder)
     scores = steps_to_solve(rows, order)
-    ranked, agg = result["ranked"], result["aggregates"]
-    points = {n: np.array([agg[n]["iqm"], agg[n]["median"]]) / 1000 for n in ranked}
-    intervals = {n: np.array([agg[n]["iqm_ci"], agg[n]["median_ci"]]).T / 1000 for n in ranked}
+    shown, agg = result["ranked"] + result.get("unranked", []), result["aggregates"]
+    points = {n: np.array([agg[n]["iqm"], agg[n]["median"]]) / 1000 for n in shown}
+    intervals = {n: np.array([agg[n]["iqm_ci"], agg[n]["median_ci"]]).T / 1000 for n in shown}
     fig, _ = plot_utils.plot_interval_estimates(
-        points, intervals, ["IQM", "Median"], algorithms=ranked[::-1], xlabel="",
+        points, intervals, ["IQM", "Median"], algorithms=shown[::-1], xlabel="",
         subfigure_width=4.5, row_height=0.5,
     )  # fmt: skip
     fig.supxlabel("court steps to solve (1,000s)", y=-0.25, fontsize="large")

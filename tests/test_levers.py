@@ -14,7 +14,8 @@ def test_a_variant_trains_the_base_entry_with_its_overrides(tmp_path, monkeypatc
     def fake_train(setup, **kwargs):
         calls.append((setup, kwargs))
         return {"solved_at": 321, "episodes": 421, "env_steps": 9000, "timesteps": 18000,
-                "gradient_steps": 36000, "wall_clock": 12.5, "best_mean": 0.61, "machine": "x"}  # fmt: skip
+                "gradient_steps": 36000, "wall_clock": 12.5, "best_mean": 0.61, "stopped_by": "solved",
+                "machine": "x"}  # fmt: skip
 
     monkeypatch.setattr(levers, "train", fake_train)
     row = levers.run_variant("full-2courts", 3, tmp_path, cap_episodes=50, cap_seconds=7)
@@ -140,9 +141,73 @@ def test_rank_orders_variants_by_court_steps_with_rliables_intervals():
     text = levers.rank(rows, ["slow", "fast"], reps=200)
     assert "| 1 | fast | 5 |" in text and "| 2 | slow | 5 |" in text  # "other" is not asked for
     assert "unsolved runs count as 90.0k" in text
-    assert "| fast | slow | 1.00 (1.00-1.00) | yes |" in text  # every fast run beats every slow one
+    assert "| fast | slow | 1.00 (1.00-1.00) | 0.008 | 0.008 | yes |" in text  # 5 beat 5: p = 2/252
     with pytest.raises(ValueError, match=r"variants with runs; got \['fast', 'nope'\] \(nope: no runs"):
         levers.rank(rows, ["fast", "nope"])
+
+
+def test_rank_compares_runs_of_one_cpu_with_each_other_only():
+    def row(variant, seed, steps, machine):
+        return {"variant": variant, "seed": str(seed), "solved_at": "100", "env_steps": str(steps),
+                "machine": machine}  # fmt: skip
+
+    rows = [row("base", s, 30_000 + s, "Intel Xeon") for s in range(4)]
+    rows += [row("base", s, 20_000 + s, "AMD EPYC") for s in range(4)]
+    rows += [row("lever", s, 25_000 + s, "AMD EPYC") for s in range(4)]
+    text = levers.rank(rows, ["base", "lever"], reps=100)
+    assert "| 1 | base (AMD EPYC) | 4 |" in text and "| 2 | lever (AMD EPYC) | 4 |" in text
+    assert "| 3 | base (Intel Xeon) | 4 |" in text  # not pooled with the EPYC runs
+    assert "| 2 | lever | 4 |" in levers.rank(rows[4:], ["base", "lever"], reps=100)  # one CPU: plain names
+
+
+def test_a_variant_or_seed_named_twice_runs_once_and_a_finished_run_is_not_resumed(tmp_path, monkeypatch):
+    seeds = []
+
+    def fake_train(setup, **kwargs):
+        seeds.append(setup.seed)
+        return {"solved_at": 5, "episodes": 5, "stopped_by": "solved"}
+
+    monkeypatch.setattr(levers, "train", fake_train)
+    levers.main(["course", "course", "--seed", "0", "0", "1", "--out", str(tmp_path)])
+    assert seeds == [0, 1]
+    rows = list(csv.DictReader(open(tmp_path / "levers.csv")))
+    assert [(r["variant"], r["seed"]) for r in rows] == [("course", "0"), ("course", "1")]
+    # seed 2 finished (summary.json written, a checkpoint beside it) and was killed before its row
+    folder = tmp_path / "course" / "seed2"
+    (folder / "checkpoint").mkdir(parents=True)
+    (folder / "checkpoint" / "state.json").write_text("{}")
+    (folder / "summary.json").write_text('{"solved_at": 77, "episodes": 77, "stopped_by": "solved"}')
+    (folder / "run.yml").write_text(yaml.safe_dump({"setup": {"max_episodes": 300, "max_seconds": 60}}))
+    row = levers.run_variant("course", 2, tmp_path, cap_episodes=999, cap_seconds=999)
+    assert seeds == [0, 1] and row["solved_at"] == 77 and row["resumes"] == 0
+    assert (row["stopped_by"], row["cap_episodes"], row["cap_seconds"]) == ("solved", 300, 60)
+
+
+def test_a_refused_resume_does_not_count_as_one(tmp_path, monkeypatch):
+    def refused(setup, **kwargs):
+        raise ValueError("another process holds the run")
+
+    monkeypatch.setattr(levers, "train", refused)
+    folder = tmp_path / "course" / "seed0"
+    (folder / "checkpoint").mkdir(parents=True)
+    (folder / "checkpoint" / "state.json").write_text("{}")
+    (folder / "resumes.txt").write_text("2")
+    with pytest.raises(ValueError, match="another process"):
+        levers.run_variant("course", 0, tmp_path, cap_episodes=30, cap_seconds=9)
+    assert (folder / "resumes.txt").read_text() == "2"
+
+
+@pytest.mark.parametrize("flag", ["--report", "--rank"])
+def test_report_and_rank_without_runs_say_so(flag, tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        levers.main([flag, *(["a", "b"] if flag == "--rank" else []), "--out", str(tmp_path)])
+    assert f"no levers.csv in --out {tmp_path}" in capsys.readouterr().err
+
+
+def test_a_command_with_nothing_to_do_says_so(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        levers.main(["--out", str(tmp_path)])
+    assert "name the variants to run" in capsys.readouterr().err
 
 
 def test_a_run_killed_before_its_row_is_continued_from_its_checkpoint(tmp_path, monkeypatch):

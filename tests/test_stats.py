@@ -36,8 +36,8 @@ def test_an_unsolved_run_ranks_behind_the_slowest_solve_and_the_median_is_the_ru
     scores = stats.steps_to_solve(rows, ["a", "b"])
     profile, _ = stats.profiles(scores, np.array([30_000.0, 50_000.0]), reps=50)
     assert profile["a"].tolist() == [0.75, 1.0] and profile["b"].tolist() == [0.75, 0.75]  # solved at tau: in
-    rows += [dict(setup="c", solved=False, env_steps_to_solve=None, env_steps=9.0)] * 2
-    rows += [dict(setup="d", solved=False, env_steps_to_solve=None, env_steps=9.0)] * 2
+    rows += [dict(setup="c", solved=False, env_steps_to_solve=None, env_steps=9.0)] * 4
+    rows += [dict(setup="d", solved=False, env_steps_to_solve=None, env_steps=9.0)] * 4
     text = stats.markdown(stats.ranking(rows, ["a", "b", "c", "d"], reps=50))
     assert "| 3 | c |" in text and "| 3 | d |" in text  # one IQM, one rank
 
@@ -68,13 +68,44 @@ def test_a_clear_difference_is_significant_and_two_draws_of_one_setup_are_not():
     assert "| 1 | fast | 10 |" in text
 
 
-def test_with_too_few_runs_no_difference_is_called_significant():
-    rows = runs("a", [1_000, 1_100]) + runs("b", [9_000, 9_500, 9_900])
-    result = stats.ranking(rows, ["a", "b"], reps=100)
-    assert (
-        result["improvement"]["a", "b"]["p"] == 1.0 and result["improvement"]["a", "b"]["significant"] is None
-    )
-    assert "too few runs (under 3)" in stats.markdown(result)
+def test_a_setup_of_too_few_runs_is_listed_not_ranked_or_compared():
+    rows = runs("a", [1_000, 1_100, 1_200]) + runs("b", [9_000, 9_500, 9_900, 9_950])
+    rows += runs("c", [20_000, 21_000, 22_000, 23_000])
+    result = stats.ranking(rows, ["a", "b", "c"], reps=100)
+    assert result["ranked"] == ["b", "c"] and result["unranked"] == ["a"]  # a's IQM of 3 runs is their mean
+    assert list(result["improvement"]) == [("b", "c")]
+    text = stats.markdown(result)
+    assert "| - | a | 3 |" in text and "| 1 | b | 4 |" in text and "fewer than 4 runs (-)" in text
+
+
+def test_the_verdict_is_the_exact_test_adjusted_over_the_pairs_not_the_bootstrap_interval():
+    # 4 runs against 4, completely separated: every bootstrap resample separates them (interval [1, 1]),
+    # while the exact two-sided Mann-Whitney p is 2/70; with more pairs in the table the adjusted p grows
+    rows = runs("a", [1_000, 1_100, 1_200, 1_300]) + runs("b", [9_000, 9_500, 9_900, 9_950])
+    rows += runs("c", [9_100, 9_600, 9_800, 9_990]) + runs("d", [9_050, 9_700, 9_850, 9_960])
+    result = stats.ranking(rows, ["a", "b", "c", "d"], reps=100)
+    poi = result["improvement"]
+    best = poi["a", result["ranked"][1]]
+    assert best["ci"] == (1.0, 1.0) and best["p_value"] == pytest.approx(2 / 70)
+    assert set(result["ranked"][1:]) == {"b", "c", "d"}
+    adjusted = scipy_stats.false_discovery_control([p["p_value"] for p in poi.values()])
+    assert [p["adjusted"] for p in poi.values()] == pytest.approx(adjusted.tolist())
+    assert best["significant"] == (best["adjusted"] < stats.ALPHA)
+    alone = stats.ranking(runs("a", [1_000, 1_100, 1_200, 1_300]) + runs("b", [9_000, 9_500, 9_900, 9_950]),
+                          ["a", "b"], reps=100)["improvement"]["a", "b"]  # fmt: skip
+    assert alone["adjusted"] == pytest.approx(2 / 70) and alone["significant"]
+
+
+def test_the_bootstrap_is_reproducible_by_its_seed_and_leaves_numpys_generator_alone():
+    rng = np.random.default_rng(1)
+    scores = {"a": rng.normal(30_000, 8_000, (6, 1)), "b": rng.normal(35_000, 8_000, (6, 1))}
+    np.random.seed(7)  # noqa: NPY002
+    before = np.random.get_state()[1].copy()  # noqa: NPY002
+    first = stats.aggregates(scores, reps=200, seed=3)
+    assert (np.random.get_state()[1] == before).all()  # noqa: NPY002
+    np.random.seed(99)  # noqa: NPY002  (rliable draws from numpy's global generator)
+    assert stats.aggregates(scores, reps=200, seed=3) == first
+    assert stats.aggregates(scores, reps=200, seed=4) != first
 
 
 def test_the_profile_counts_the_runs_solved_within_each_budget():
@@ -86,7 +117,8 @@ def test_the_profile_counts_the_runs_solved_within_each_budget():
 
 
 def test_the_plots_are_written(tmp_path):
-    rows = runs("a", [1_000, 2_000, 3_000]) + runs("b", [2_500, 4_000]) + runs("c", [], unsolved=1, played=9)
+    rows = runs("a", [1_000, 2_000, 3_000, 3_500]) + runs("b", [2_500, 4_000, 4_100], unsolved=1, played=9)
+    rows += runs("c", [], unsolved=1, played=9)  # listed, not ranked
     result = stats.ranking(rows, ["a", "b", "c"], reps=100)
     paths = stats.plot(rows, ["a", "b", "c"], result, tmp_path, reps=100)
     assert [p.name for p in paths] == ["iqm.png", "performance_profile.png", "improvement.png"]
