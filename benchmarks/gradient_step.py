@@ -85,6 +85,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--rounds", type=int, default=8)
     parser.add_argument("--fill", type=int, default=5000, help="random court rows in the replay buffer")
     args = parser.parse_args(argv)
+    for flag in ("steps", "rounds"):
+        if getattr(args, flag) < 1:
+            parser.error(f"--{flag} {getattr(args, flag)}: expected an integer >= 1")
     th.set_num_threads(1)
     from stable_baselines3.common.utils import polyak_update, set_random_seed
 

@@ -47,6 +47,9 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=100, help="gradient steps per timing")
     parser.add_argument("--rounds", type=int, default=7)
     args = parser.parse_args()
+    for flag in ("steps", "rounds"):
+        if getattr(args, flag) < 1:
+            parser.error(f"--{flag} {getattr(args, flag)}: expected an integer >= 1")
     th.set_num_threads(1)
     models = contenders(args.net, args.batch_size)
     times: dict[str, list[float]] = {name: [] for name in models}

@@ -60,6 +60,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     parser.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
     args = parser.parse_args()
+    if not args.seconds > 0:
+        parser.error(f"--seconds {args.seconds:g}: expected seconds > 0")
     pz = pettingzoo_steps_per_second(args.seconds)
     rows = [("PettingZoo parallel API, 1 court", "steps/s", pz, TARGET_PETTINGZOO)]
     for n in (1, 64, 1024):

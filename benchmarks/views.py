@@ -51,6 +51,10 @@ def main() -> None:
     parser.add_argument("--courts", type=int, nargs="+", default=[1, 8, 64])
     parser.add_argument("--seconds", type=float, default=2.0)
     args = parser.parse_args()
+    if min(args.courts) < 1:
+        parser.error(f"--courts {min(args.courts)}: expected courts >= 1")
+    if not args.seconds > 0:
+        parser.error(f"--seconds {args.seconds:g}: expected seconds > 0")
     trunc_ss = keeps_truncation(supersuit_vec_env(1, max_cycles=2))
     trunc_ours = keeps_truncation(TennisSharedVecEnv(1, max_cycles=2))
     print("| courts | SuperSuit steps/s | TennisSharedVecEnv steps/s | ratio | rows/s (ours) |")

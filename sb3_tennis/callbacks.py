@@ -36,6 +36,7 @@ def callback_items(spec: Any) -> list[Any]:
 
 
 # (what an argument must be, the check) for check_arguments
+NUMBER = ("a finite number", is_number)
 NONNEGATIVE = ("a number >= 0", lambda v: is_number(v) and v >= 0)
 POSITIVE = ("a number > 0", lambda v: is_number(v) and v > 0)
 COUNT = ("a whole number >= 1", lambda v: is_number(v) and float(v).is_integer() and v >= 1)
@@ -84,6 +85,7 @@ class TennisScoreCallback(BaseCallback):
         verbose: int = 0,
     ) -> None:
         super().__init__(verbose)
+        check_arguments(type(self).__name__, window=(window, COUNT), target=(target, NUMBER))
         self.tracker = tracker or ScoreTracker(window, target)
         self.stop_on_solved = stop_on_solved
         self.csv_path = Path(csv_path) if csv_path else None
@@ -197,9 +199,10 @@ class ActionNoiseCallback(BaseCallback):
       SB3's default ``dt=0.01`` drifts so slowly that the rackets barely explore).
     - ``normal``: Gaussian noise, independent at each step.
 
-    Each row of a vectorised env has its own process, reset when its episode ends. ``sigma``
-    decays linearly to ``final_sigma`` over ``decay_steps`` of the model's timesteps (no decay if
-    None).
+    Each row of a vectorised env has its own process, reset when its episode ends. Each
+    ``learn()`` installs fresh processes (at 0): a resumed run's, and each phase's on the
+    independent view (whose learners train in phases of ``learn()`` calls). ``sigma`` decays
+    linearly to ``final_sigma`` over ``decay_steps`` of the model's timesteps (no decay if None).
     """
 
     NOISE_TYPES = ("course-ou", "ornstein-uhlenbeck", "normal")

@@ -355,6 +355,13 @@ def check_max_cycles(value: int) -> int:
     return int(value)
 
 
+def check_flag(value: bool, name: str = "observe_ball_velocity") -> bool:
+    """``value`` as a bool, refused unless it is one (the string "false" would be true)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be true or false, got {value!r}")
+    return bool(value)
+
+
 @dataclass(frozen=True)
 class CourtSettings:
     """What makes one court differ from another: the truncation step and what the rackets observe.
@@ -371,10 +378,7 @@ class CourtSettings:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "max_cycles", check_max_cycles(self.max_cycles))
-        if not isinstance(self.observe_ball_velocity, (bool, np.bool_)):
-            value = self.observe_ball_velocity
-            raise ValueError(f"observe_ball_velocity must be true or false, got {value!r}")
-        object.__setattr__(self, "observe_ball_velocity", bool(self.observe_ball_velocity))
+        object.__setattr__(self, "observe_ball_velocity", check_flag(self.observe_ball_velocity))
 
     @classmethod
     def of(cls, env_kwargs: dict[str, Any] | None) -> CourtSettings:
@@ -419,7 +423,7 @@ class TennisCourts:
             raise ValueError(f"n_courts must be a positive integer, got {n_courts!r}")
         n = self.n_courts = int(n_courts)
         self.max_cycles = check_max_cycles(max_cycles)
-        self.observe_ball_velocity = bool(observe_ball_velocity)
+        self.observe_ball_velocity = check_flag(observe_ball_velocity)
         self.autoreset = bool(autoreset)
         self.bodies = np.zeros((n, 12), np.float32)
         self.flags = np.zeros((n, 4), np.int64)

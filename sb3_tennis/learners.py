@@ -22,17 +22,34 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback
 
+from sb3_tennis.config import is_int
 from sb3_tennis.views import PLAYERS
+
+
+def check_phase_steps(phase_steps: int, train_freq: Any, n_envs: int) -> None:
+    """Refuse phases that would overrun: SB3 collects whole rollouts of ``train_freq`` (an int, or
+    ``(n, "step")``/``(n, "episode")`` as SB3 takes it) steps of ``n_envs`` envs."""
+    n, unit = (train_freq, "step") if isinstance(train_freq, int) else train_freq
+    if getattr(unit, "value", unit) == "step" and phase_steps % (int(n) * n_envs):
+        raise ValueError(
+            f"phase_steps {phase_steps}: expected a multiple of a learner's rollout (train_freq {n} x "
+            f"{n_envs} envs = {int(n) * n_envs} timesteps), or each phase would overrun it"
+        )
 
 
 class _Phase(BaseCallback):
     """The callback of one learner's phase: forwards its steps to the trainer's callback, and puts
     the pending opponent on each court whose episode has just ended."""
 
-    def __init__(self, trainer: IndependentLearners, index: int, outer: BaseCallback) -> None:
+    def __init__(self, trainer: IndependentLearners, index: int, outer: BaseCallback, share: int) -> None:
         super().__init__()
-        self.trainer, self.index, self.outer = trainer, index, outer
+        self.trainer, self.index, self.outer, self.share = trainer, index, outer, share
         self.stopped = False
+
+    def _on_training_start(self) -> None:
+        # SB3's learn() plans this phase only: a learning-rate schedule would run its course in every
+        # phase. The learner's share of the whole training is its plan (SB3 loops on its own count).
+        self.model._total_timesteps = max(self.model._total_timesteps, self.share)
 
     def _on_rollout_start(self) -> None:
         self.outer.on_rollout_start()
@@ -72,8 +89,12 @@ class IndependentLearners:
     ) -> None:
         if len(models) != 2:
             raise ValueError(f"independent learners are two models, got {len(models)}")
-        if int(phase_steps) != phase_steps or phase_steps < 1:
+        if not (is_int(phase_steps) and phase_steps >= 1):
             raise ValueError(f"phase_steps {phase_steps!r}: expected an integer >= 1")
+        if len(model_callbacks) != 2:
+            raise ValueError(f"model_callbacks: one list per learner (two), got {len(model_callbacks)}")
+        for m in models:
+            check_phase_steps(phase_steps, m.train_freq, m.n_envs)
         self.models = list(models)
         self.phase_steps = int(phase_steps)
         self.model_callbacks = [list(c) for c in model_callbacks]
@@ -143,16 +164,19 @@ class IndependentLearners:
                 steps = min(steps, end - self.num_timesteps)
                 self._new_opponent(i)
                 self.current = i
-                phase = _Phase(self, i, callback)
-                before = self.num_timesteps
-                self.models[i].learn(
+                m, before = self.models[i], self.num_timesteps
+                phase = _Phase(self, i, callback, share=(end + 1 - i) // 2)
+                target = int(m.num_timesteps) + steps
+                m.learn(
                     steps,
                     callback=CallbackList([phase, *self.model_callbacks[i]]),
                     reset_num_timesteps=False,
                     tb_log_name=f"{tb_log_name}_player_{i}",
                 )
+                if not m._custom_logger:  # one logger (one TensorBoard writer) for all its phases
+                    m.set_logger(m.logger)
                 bar.update(self.num_timesteps - before)
-                if phase.stopped:
+                if phase.stopped or m.num_timesteps < target:  # a callback of the model stopped it
                     break
         finally:
             bar.close()

@@ -296,7 +296,7 @@ def train(
     from stable_baselines3.common.callbacks import CallbackList
 
     from sb3_tennis.callbacks import TennisScoreCallback, UpdatesPerEpisodeCallback
-    from sb3_tennis.learners import IndependentLearners
+    from sb3_tennis.learners import IndependentLearners, check_phase_steps
     from sb3_tennis.wrappers import SelfPlayCallback
 
     if resume is not None:
@@ -342,6 +342,8 @@ def train(
             f"train_freq {list(freq)}: SB3 trains per episode on one env only, and the {setup.view} view "
             f"runs {envs[0].num_envs} rows here; give train_freq in steps"
         )
+    if view.models > 1:
+        check_phase_steps(setup.phase_steps, freq, envs[0].num_envs)
     models = []
     for i, env in enumerate(envs if resume is None else []):  # a resumed run's come from its checkpoint
         kwargs = copy.deepcopy(hp.algo_kwargs)

@@ -19,6 +19,8 @@ from typing import Any
 
 OBS = ("local", "full")
 PLAYERS = ("player_0", "player_1")
+# The self-play env's opponent arguments, which the independent view's trainer sets (its opponents)
+TRAINER_KWARGS = ("opponent", "pool_size", "sampling", "latest_prob")
 
 
 @dataclass(frozen=True)
@@ -68,10 +70,19 @@ class View:
         params = inspect.signature(self.env_type().__init__).parameters
         taken = [n for n, p in params.items() if n != "self" and p.kind is p.POSITIONAL_OR_KEYWORD]
         fixed = self.fixed_kwargs(obs, model)
-        accepted = [n for n in taken if n not in fixed and n != "render_mode"]
+        trainer = TRAINER_KWARGS if self.models > 1 else ()
+        accepted = [n for n in taken if n not in fixed and n not in trainer and n != "render_mode"]
         for key in env_kwargs:
             if key not in accepted:
-                why = "set by the view itself" if key in fixed else "not an argument of it"
+                why = (
+                    "set by the view itself"
+                    if key in fixed
+                    else "set by the independent learners: each plays a frozen copy of the other"
+                    if key in trainer
+                    else "training renders nothing (python -m sb3_tennis.video records a match)"
+                    if key == "render_mode"
+                    else "not an argument of it"
+                )
                 raise ValueError(
                     f"env_kwargs {key!r} of the {self.name} view ({self.env_class.split(':')[1]}): {why}; "
                     f"it takes {accepted}"

@@ -1,5 +1,10 @@
 """benchmarks/gradient_step.py: its cheaper soft update is SB3's arithmetic, and the table says so."""
 
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
 import torch as th
 from stable_baselines3.common.utils import polyak_update
 
@@ -24,3 +29,23 @@ def test_the_table_compares_every_contender_on_the_same_batches(capsys):
     assert rows["SB3 as it is"].endswith("| 1.00 | yes |")
     assert rows["multi-tensor soft update"].endswith("| yes |")  # the same batches, the same arithmetic
     assert rows["fused Adam"].endswith("| no |")  # other rounding in Adam
+
+
+@pytest.mark.parametrize(
+    ("script", "flags", "message"),
+    [
+        ("gradient_step.py", ["--rounds", "0"], "--rounds 0: expected an integer >= 1"),
+        ("maddpg_speed.py", ["--steps", "0"], "--steps 0: expected an integer >= 1"),
+        ("views.py", ["--courts", "8", "0"], "--courts 0: expected courts >= 1"),
+        ("throughput.py", ["--seconds", "-1"], "--seconds -1: expected seconds > 0"),
+    ],
+)
+def test_the_timing_scripts_refuse_a_bad_flag_before_measuring(script, flags, message):
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run(
+        [sys.executable, str(root / "benchmarks" / script), *flags],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2 and message in done.stderr and not done.stdout

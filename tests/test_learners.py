@@ -31,6 +31,16 @@ def test_the_registry_is_where_the_views_are_named():
         ("joint", {"n_courts": 2}, r"'n_courts' of the joint view"),
         ("joint", {"obs": "local"}, r"'obs' of the joint view .*set by the view itself"),
         ("independent", {"side": "player_1"}, r"'side' of the independent view .*set by the view itself"),
+        (
+            "independent",
+            {"pool_size": 3},
+            r"'pool_size' of the independent view .*set by the independent learners",
+        ),
+        (
+            "selfplay",
+            {"render_mode": "human"},
+            r"'render_mode' of the selfplay view .*training renders nothing",
+        ),
     ],
 )
 def test_a_views_build_names_the_key_its_env_does_not_take(view, kwargs, match):
@@ -122,6 +132,67 @@ def test_a_callback_that_stops_ends_every_phase():
 
     trainer.learn(1000, callback=[StopAt()])
     assert 70 <= trainer.num_timesteps < 80
+
+
+def test_a_model_callback_that_stops_ends_the_training_too():
+    trainer, _ = learners(phase_steps=20)
+
+    class StopAt(BaseCallback):
+        def _on_step(self):
+            return self.num_timesteps < 30  # the learner's own timesteps
+
+    trainer.model_callbacks[0].append(StopAt())
+    trainer.learn(1000)
+    assert [int(m.num_timesteps) for m in trainer.models] == [30, 20]  # not phase after phase to 1000
+
+
+def test_a_schedule_runs_over_the_whole_training_not_each_phase():
+    trainer, _ = learners(phase_steps=20)
+    for m in trainer.models:
+        m.learning_rate = m.lr_schedule = lambda progress: 1e-3 * progress
+    seen = [[], []]
+
+    class Progress(BaseCallback):
+        def __init__(self, i):
+            super().__init__()
+            self.i = i
+
+        def _on_step(self):
+            seen[self.i].append(round(self.model._current_progress_remaining, 3))
+            return True
+
+    for i in (0, 1):
+        trainer.model_callbacks[i].append(Progress(i))
+    trainer.learn(200)  # 100 timesteps each: 50 steps of 2 courts, in phases of 10 steps
+    for s in seen:
+        assert s == sorted(s, reverse=True) and s[0] > 0.95 and s[-1] < 0.05  # once from 1 to 0
+
+
+def test_each_learner_keeps_one_tensorboard_writer_over_its_phases(tmp_path):
+    trainer, _ = learners(phase_steps=20)
+    for m in trainer.models:
+        m.tensorboard_log = str(tmp_path)
+    trainer.learn(200)  # 5 phases each
+    for i in (0, 1):
+        assert len(list(tmp_path.glob(f"run_player_{i}_*/events.out.tfevents.*"))) == 1
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"model_callbacks": [[]]}, r"model_callbacks: one list per learner \(two\), got 1"),
+        ({"phase_steps": None}, r"phase_steps None: expected an integer >= 1"),
+        (
+            {"phase_steps": 21},
+            r"phase_steps 21: expected a multiple of a learner's rollout \(train_freq 1 x 2 envs",
+        ),
+    ],
+)
+def test_bad_trainer_arguments_are_refused_before_any_training(kwargs, match):
+    trainer, _ = learners(phase_steps=20)
+    with pytest.raises(ValueError, match=match):
+        IndependentLearners(trainer.models, **{"phase_steps": 20, **kwargs})
+    assert [int(m.num_timesteps) for m in trainer.models] == [0, 0]
 
 
 def test_independent_learners_save_load_and_go_on_with_their_phase(tmp_path):

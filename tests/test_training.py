@@ -97,6 +97,14 @@ def test_selfplay_opponent_stays_frozen_and_pool_grows_on_schedule():
     resumed = SelfPlayCallback(every=100)
     model.learn(150, callback=resumed, reset_num_timesteps=False)  # timesteps 750 -> 900
     assert resumed.snapshots == 3 and len(env.envs[0].unwrapped.pool) == 3  # at 750, 800 and 900
+    model.learn(250, callback=resumed)  # SB3's default reset_num_timesteps=True: counted from 0 again
+    assert resumed.snapshots == 5  # at 100 and 200
+
+
+def test_the_score_callback_refuses_a_target_it_could_never_reach():
+    for key, bad in (("target", float("nan")), ("target", "x"), ("window", 0)):
+        with pytest.raises(ValueError, match=f"TennisScoreCallback: {key}={bad!r}; expected"):
+            TennisScoreCallback(**{key: bad})
 
 
 def test_opponent_with_other_spaces_is_refused(tmp_path):

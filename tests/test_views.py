@@ -177,6 +177,26 @@ def test_pool_sampling_rules():
         OpponentPool(sampling="best")
 
 
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"pool_size": 0}, r"pool_size=0: expected a whole number >= 1"),
+        ({"pool_size": None}, r"pool_size=None: expected a whole number >= 1"),
+        ({"latest_prob": "0.5"}, r"latest_prob='0.5': expected a number in \[0, 1\]"),
+        ({"sampling": "best"}, r"unknown sampling='best'"),
+    ],
+)
+def test_a_bad_pool_argument_is_named_as_the_env_takes_it(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make("sb3_tennis/TennisSelfPlay-v0", **kwargs)
+
+
+@pytest.mark.parametrize("env", [TennisJointEnv, TennisSelfPlayEnv, TennisSharedVecEnv, TennisParallelEnv])
+def test_observe_ball_velocity_takes_true_or_false_only(env):
+    with pytest.raises(ValueError, match="observe_ball_velocity must be true or false, got 'false'"):
+        env(observe_ball_velocity="false")  # a string would be true
+
+
 def test_bad_view_arguments():
     with pytest.raises(ValueError, match="'global'"):
         TennisSharedVecEnv(obs="global")

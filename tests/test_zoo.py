@@ -116,9 +116,9 @@ def test_every_entry_trains_saves_and_replays_through_rl_zoo3(tmp_path, monkeypa
         ):
             zoo.main(["train", "--algo", algo, "--env", env_id, "-f", str(tmp_path)])
         config = tmp_path / "tiny.yml"
-        overrides = {**OVERRIDES, "learning_starts": 120}  # each learner plays one phase of 150
+        overrides = {**OVERRIDES, "learning_starts": 120}  # each learner plays one phase of 152
         config.write_text(yaml.safe_dump({name: {**entry, **overrides}}))
-        setup = Setup("independent", algo, config=f"{config}:{name}", total_timesteps=300, phase_steps=150)
+        setup = Setup("independent", algo, config=f"{config}:{name}", total_timesteps=304, phase_steps=152)
         train(setup, tmp_path / "run", progress_bar=False, verbose=0)
         for side in ("player_0", "player_1"):
             check_model(tmp_path / "run" / f"model_{side}.zip", algo, env_id, entry, 100, overrides)

@@ -16,6 +16,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sb3_tennis import pretrained
+from sb3_tennis.config import is_int, is_number
 from sb3_tennis.core import MAX_CYCLES, OBSERVE_BALL_VELOCITY
 from sb3_tennis.tennis import AGENTS
 from sb3_tennis.wrappers.common import agent_observations, obs_size
@@ -39,6 +40,19 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
+POOL_ARGS = ("max_size", "sampling", "latest_prob")
+
+
+def check_pool(max_size: Any, sampling: Any, latest_prob: Any, names: tuple[str, ...] = POOL_ARGS) -> None:
+    """Refuse a bad pool argument, by its ``names`` (the self-play env's are ``pool_size``, ...)."""
+    if sampling not in SAMPLING:
+        raise ValueError(f"unknown {names[1]}={sampling!r}; expected one of {list(SAMPLING)}")
+    if not (is_int(max_size) and max_size >= 1):
+        raise ValueError(f"{names[0]}={max_size!r}: expected a whole number >= 1")
+    if not (is_number(latest_prob) and 0.0 <= latest_prob <= 1.0):
+        raise ValueError(f"{names[2]}={latest_prob!r}: expected a number in [0, 1]")
+
+
 class OpponentPool:
     """Snapshots of past learners to play against.
 
@@ -49,12 +63,7 @@ class OpponentPool:
     """
 
     def __init__(self, max_size: int = 20, sampling: str = "mix", latest_prob: float = 0.5) -> None:
-        if sampling not in SAMPLING:
-            raise ValueError(f"unknown sampling={sampling!r}; expected one of {list(SAMPLING)}")
-        if int(max_size) != max_size or max_size < 1:
-            raise ValueError(f"max_size must be a positive integer, got {max_size!r}")
-        if not 0.0 <= latest_prob <= 1.0:
-            raise ValueError(f"latest_prob must be in [0, 1], got {latest_prob!r}")
+        check_pool(max_size, sampling, latest_prob)
         self.max_size, self.sampling, self.latest_prob = int(max_size), sampling, float(latest_prob)
         self.opponents: list[Opponent] = []
 
@@ -187,6 +196,7 @@ class TennisSelfPlayEnv(CourtEnv):
         dim = obs_size(obs)
         self.observation_space = spaces.Box(-np.inf, np.inf, (dim,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        check_pool(pool_size, sampling, latest_prob, ("pool_size", "sampling", "latest_prob"))
         self.pool = OpponentPool(pool_size, sampling, latest_prob)
         if opponent is not None:
             self.add_opponent(opponent)

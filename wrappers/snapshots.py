@@ -84,7 +84,7 @@ class SelfPlayCallback(BaseCallback):
             )
         if self.snapshots == 0 and self.num_timesteps >= self.every:
             self._snapshot()
-        self._next = max(self._next, (self.num_timesteps // self.every + 1) * self.every)
+        self._next = (self.num_timesteps // self.every + 1) * self.every  # counted anew after a reset
 
     def _on_step(self) -> bool:
         if self.num_timesteps >= self._next:
