@@ -241,7 +241,7 @@ def _caps(args: argparse.Namespace) -> tuple[Caps, int]:
 
 
 HEARTBEAT_INTERVAL = 30  # seconds, a database storage's default
-WORKER_FLAGS = ("--max-runs", "--heartbeat-interval", "--grace-period")  # a study worker's only
+WORKER_FLAGS = ("--max-runs", "--heartbeat-interval", "--grace-period", "--retry-failed")  # a worker's only
 
 
 def run_study(args: argparse.Namespace, out: Path) -> None:
@@ -287,6 +287,8 @@ def run_study(args: argparse.Namespace, out: Path) -> None:
     Path(out).mkdir(parents=True, exist_ok=True)
     from sb3_tennis.train import Interrupted
 
+    if args.retry_failed:
+        matrix_study.retry_failed(study)
     try:
         matrix_study.work(study, storage, Path(out), caps, after_solve, args.smoke, max_runs=args.max_runs)
     except Interrupted as e:
@@ -366,6 +368,13 @@ def main(argv: list[str] | None = None) -> None:
         type=int,
         default=None,
         help="database storages: seconds without a heartbeat before a run is retried (default 2 intervals)",
+    )
+    distributed.add_argument(
+        "--retry-failed",
+        action="store_const",
+        const=True,
+        default=None,
+        help="first queue again each point whose run failed through all its retries",
     )
     args = parser.parse_args(argv)
     try:

@@ -53,6 +53,7 @@ from sb3_tennis.train import Interrupted, stop_signals
 
 DEFAULT_STUDY = "tennis-matrix"
 POLL_SECONDS = 5.0  # how often a worker with nothing to do looks for a dead worker's run
+FAILED_IN_A_ROW = 2  # runs of one worker failed one after another: the worker stops
 SETTINGS_WAIT = 10.0  # seconds a worker waits for a study's creator to record the settings
 TrialState = optuna.trial.TrialState
 
@@ -231,9 +232,10 @@ def run_point(
 
 def run_one(
     study: optuna.Study, out: Path, caps: Caps, after_solve: int, smoke: bool, log: Callable[[str], Any]
-) -> int:
-    """One trial: 1 if it trained (or tried to), 0 if it ran nothing. A run that raised is logged,
-    its trial FAIL, and a copy is queued (``retry_trial``, up to its retries), as for a dead worker."""
+) -> TrialState | None:
+    """One trial, and the state it ended in (None or PRUNED: it ran nothing). A run that raised is
+    logged, its trial FAIL, and a copy is queued (``retry_trial``, up to its retries), as for a dead
+    worker."""
     ids: list[int] = []
     errors: list[str] = []
 
@@ -249,13 +251,22 @@ def run_one(
 
     study.optimize(objective, n_trials=1, catch=(Exception,))
     trial = study._storage.get_trial(ids[0]) if ids else None
-    if trial is None or trial.state == TrialState.PRUNED:
-        return 0
-    if trial.state == TrialState.FAIL:
+    if trial is not None and trial.state == TrialState.FAIL:
         again = requeued(retry_trial(study, trial, MAX_RETRY), MAX_RETRY)
         error = errors[-1] if errors else "no value"
         log(f"matrix {study.study_name!r}: the run {_point(trial)} failed ({error}): {again}")
-    return 1
+    return None if trial is None else trial.state
+
+
+def retry_failed(study: optuna.Study, log: Callable[[str], Any] = print) -> list[tuple[str, int]]:
+    """Queue each failed point (its retries used up) once more, with retries of its own: after what
+    failed is fixed (a worker's broken install, a full disk). Returns the points."""
+    failed = sorted(progress(study)["failed"])
+    for name, seed in failed:
+        study.enqueue_trial({"setup": name, "seed": seed}, user_attrs={"requeued_failed": True})
+    if failed:
+        log(f"matrix {study.study_name!r}: failed points queued again: {failed}")
+    return failed
 
 
 def work(
@@ -275,7 +286,7 @@ def work(
     heartbeat = heartbeat_enabled(storage)
     if heartbeat:  # look for a stale heartbeat as often as one is due
         poll = min(poll, float(storage.get_heartbeat_interval() or poll))
-    ran, waiting_for = 0, None
+    ran, failed_in_a_row, waiting_for = 0, 0, None
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     with stop_signals() as stop:  # a signal outside training too (loading, waiting) stops the worker
         while stop.signum is None:
@@ -288,8 +299,17 @@ def work(
                 fail_dead_workers(study, storage)
             state = progress(study)
             if state["todo"] or state["waiting"]:
-                ran += run_one(study, out, caps, after_solve, smoke, log)
+                ended = run_one(study, out, caps, after_solve, smoke, log)
                 waiting_for = None
+                if ended in (None, TrialState.PRUNED):
+                    continue
+                ran += 1
+                failed_in_a_row = failed_in_a_row + 1 if ended == TrialState.FAIL else 0
+                if failed_in_a_row >= FAILED_IN_A_ROW:  # something of this worker's, not of one run
+                    log(f"matrix {study.study_name!r}: this worker's last {failed_in_a_row} runs failed: it "
+                        "stops, not to use up the grid's retries (fix what failed and start it again; "
+                        "--retry-failed queues points that used up theirs)")  # fmt: skip
+                    return ran
             elif state["running"]:
                 if waiting_for != state["running"]:
                     waiting_for = state["running"]

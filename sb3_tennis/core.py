@@ -338,6 +338,7 @@ def court_seed_state(seed: int) -> np.uint64:
 MAX_CYCLES = 1001  # the build's truncation step: 5,000 physics steps
 OBSERVE_BALL_VELOCITY = False  # the 0.4 build observes the racket's own velocity in slots 6-7
 N_COURTS = 1  # courts of the shared view (and of a core) unless told otherwise
+RENDER_FPS = 10  # frames a second of a rendered match: one env step a frame, 0.1 s of the court's time
 
 
 def clamp_actions(actions: Any) -> np.ndarray:
@@ -360,6 +361,14 @@ def check_flag(value: bool, name: str = "observe_ball_velocity") -> bool:
     if not isinstance(value, (bool, np.bool_)):
         raise ValueError(f"{name} must be true or false, got {value!r}")
     return bool(value)
+
+
+def check_courts(value: int) -> int:
+    """``n_courts`` as an int, refused unless it is a whole number >= 1."""
+    number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if not number or not np.isfinite(value) or int(value) != value or value < 1:
+        raise ValueError(f"n_courts must be a positive integer, got {value!r}")
+    return int(value)
 
 
 @dataclass(frozen=True)
@@ -419,9 +428,7 @@ class TennisCourts:
         observe_ball_velocity: bool = OBSERVE_BALL_VELOCITY,
         autoreset: bool = False,
     ) -> None:
-        if int(n_courts) != n_courts or n_courts < 1:
-            raise ValueError(f"n_courts must be a positive integer, got {n_courts!r}")
-        n = self.n_courts = int(n_courts)
+        n = self.n_courts = check_courts(n_courts)
         self.max_cycles = check_max_cycles(max_cycles)
         self.observe_ball_velocity = check_flag(observe_ball_velocity)
         self.autoreset = bool(autoreset)

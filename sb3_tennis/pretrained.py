@@ -13,6 +13,10 @@ episode it solved at) and how it scored when exported.
 ``python -m sb3_tennis.evaluate pretrained:NAME``, ``python -m sb3_tennis.video --policy
 pretrained:NAME``, ``python -m sb3_tennis.crossplay pretrained:NAME ...`` and
 ``TennisSelfPlayEnv(opponent="pretrained:NAME")``.
+
+A ``.zip`` is SB3's format, and SB3's ``load`` unpickles part of it (the spaces, the policy class,
+the schedules), which can run code: load only files you trust, as with any SB3 model, whether a
+shipped policy, a file of ``$SB3_TENNIS_PRETRAINED_DIR``, a run folder's model or an opponent's path.
 """
 
 from __future__ import annotations
@@ -78,7 +82,10 @@ def load(name: str, env: Any = None, device: str = "cpu") -> Any:
     (a view with the policy's spaces) it can train on, as SB3's ``load(path, env)`` gives it."""
     from sb3_tennis.train import algorithms
 
-    return algorithms()[info(name)["algo"]].load(path(name), env=env, device=device)
+    algo, known = info(name).get("algo"), algorithms()
+    if algo not in known:
+        raise ValueError(f"pretrained policy {name!r} records algo {algo!r}; expected one of {list(known)}")
+    return known[algo].load(path(name), env=env, device=device)
 
 
 def resolve(spec: Any) -> Any:
@@ -178,6 +185,15 @@ def describe(name: str, m: dict[str, Any]) -> str:
     )
 
 
+def listing(name: str) -> str:
+    """The line of ``list`` for the file ``name``: its description, or why it is no policy (a stray
+    ``.zip`` in the folder does not hide the others)."""
+    try:
+        return describe(name, info(name))
+    except ValueError as e:
+        return f"{name}: {e}"
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -192,7 +208,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     try:
         if args.command == "list":
-            print("\n".join(describe(n, info(n)) for n in names()) or f"no pretrained policies in {folder()}")
+            print("\n".join(listing(n) for n in names()) or f"no pretrained policies in {folder()}")
         else:
             target = export(args.run, args.name, args.dir, args.force)
             print(f"wrote {target} ({target.stat().st_size / 1024:.0f} KiB)")

@@ -11,7 +11,14 @@ from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-from sb3_tennis.core import MAX_CYCLES, OBS_SIZE, OBSERVE_BALL_VELOCITY, TennisCourts, check_max_cycles
+from sb3_tennis.core import (
+    MAX_CYCLES,
+    OBS_SIZE,
+    OBSERVE_BALL_VELOCITY,
+    RENDER_FPS,
+    TennisCourts,
+    check_max_cycles,
+)
 
 AGENTS = ("player_0", "player_1")
 
@@ -119,7 +126,7 @@ class TennisParallelEnv(ParallelEnv):
     metadata = {
         "name": "tennis_v0",
         "render_modes": ["human", "rgb_array"],
-        "render_fps": 10,
+        "render_fps": RENDER_FPS,
         "is_parallelizable": True,
     }
 

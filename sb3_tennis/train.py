@@ -337,11 +337,7 @@ def train(
         view.build(setup.obs, hp.env_kwargs, setup.seed + 1000 * i, hp.n_envs, hp.env_wrappers, model=i)
         for i in range(view.models)
     ]
-    if not isinstance(freq, int) and freq[1] == "episode" and envs[0].num_envs > 1:
-        raise ValueError(
-            f"train_freq {list(freq)}: SB3 trains per episode on one env only, and the {setup.view} view "
-            f"runs {envs[0].num_envs} rows here; give train_freq in steps"
-        )
+    check_train_freq(freq, envs[0].num_envs, setup.view)
     if view.models > 1:
         check_phase_steps(setup.phase_steps, freq, envs[0].num_envs)
     models = []
@@ -475,6 +471,16 @@ def train(
         }
         run.write_summary(summary)
         return summary
+
+
+def check_train_freq(freq: Any, rows: int, view: str) -> None:
+    """Refuse SB3's per-episode ``train_freq`` (``[n, "episode"]``) on a VecEnv of several rows,
+    which SB3 would refuse with an assertion once training starts."""
+    if not isinstance(freq, int) and freq[1] == "episode" and rows > 1:
+        raise ValueError(
+            f"train_freq {list(freq)}: SB3 trains per episode on one env only, and the {view} view "
+            f"runs {rows} rows here; give train_freq in steps"
+        )
 
 
 RESUME_FLAGS = ("view", "algo", "obs", "seed", "config", "out", "phase_steps")  # refused with --resume

@@ -61,12 +61,13 @@ import rl_zoo3.train
 import rl_zoo3.utils
 import yaml
 from rl_zoo3.exp_manager import ExperimentManager
+from rl_zoo3.hyperparams_opt import HYPERPARAMS_SAMPLER
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 
 from sb3_tennis import views
 from sb3_tennis.config import Hyperparams, packaged, parse_expression, read_entry, resolve
-from sb3_tennis.core import N_COURTS
-from sb3_tennis.train import ENV_IDS, algorithms, make_env, zoo_config_path
+from sb3_tennis.core import N_COURTS, check_courts
+from sb3_tennis.train import ENV_IDS, algorithms, check_train_freq, make_env, zoo_config_path
 
 SHARED_ID, INDEPENDENT_ID, JOINT_ID = ENV_IDS["shared"], ENV_IDS["independent"], ENV_IDS["joint"]
 NOT_GYM = [v.env_id for v in views.REGISTRY.values() if not v.gym_make]  # registered only to explain
@@ -143,6 +144,7 @@ class TennisExperimentManager(ExperimentManager):
                 finally:
                     self.config = spec
         self.entry_hp = resolve(hyperparams, rl_zoo3.utils.ALGOS[self.algo], n_actions(self.env_name.gym_id))
+        self.check_entry(hyperparams)
         for key in ("policy_kwargs", "replay_buffer_kwargs"):
             if isinstance(hyperparams.get(key), str):
                 hyperparams[key] = parse_expression(hyperparams[key])
@@ -150,10 +152,32 @@ class TennisExperimentManager(ExperimentManager):
             hyperparams["replay_buffer_class"] = self.entry_hp.algo_kwargs["replay_buffer_class"]
         return hyperparams, saved
 
+    def check_entry(self, hyperparams: dict[str, Any]) -> None:
+        """What ``python -m sb3_tennis.train`` checks beyond the schema, before rl_zoo3 makes its log
+        folder: a budget, the view's env arguments (``--env-kwargs`` over the entry's) and a
+        per-episode ``train_freq`` on one row only."""
+        if "n_timesteps" not in hyperparams:
+            if self.n_timesteps <= 0:
+                raise ValueError("n_timesteps: the entry has none, and rl_zoo3 needs one (or -n N)")
+            hyperparams["n_timesteps"] = self.n_timesteps
+        view = views.of_env_id(self.env_name.gym_id)
+        if view is None:
+            return
+        env_kwargs = {**(hyperparams.get("env_kwargs") or {}), **(self.env_kwargs or {})}
+        obs = env_kwargs.pop("obs", "local")
+        view.check(obs)
+        view.check_kwargs(env_kwargs, obs)
+        rows = hyperparams.get("n_envs", 1)
+        if view.name == "shared":
+            rows = 2 * check_courts(env_kwargs.get("n_courts", N_COURTS))
+        check_train_freq(hyperparams.get("train_freq", 1), rows, view.name)
+
     def _preprocess_hyperparams(self, hyperparams: dict[str, Any]):
         out = super()._preprocess_hyperparams(hyperparams)
         if self.env_name.gym_id == SHARED_ID:
             self.n_envs = 2 * int(self.env_kwargs.get("n_courts", N_COURTS))
+        if self._eval_env_kwargs_args is None:  # rl_zoo3 fixed these before it read the entry's
+            self.eval_env_kwargs = {k: v for k, v in self.env_kwargs.items() if k != "n_courts"}
         return out
 
     def create_envs(self, n_envs: int, eval_env: bool = False, no_log: bool = False) -> VecEnv:
@@ -194,6 +218,10 @@ def create_test_env(
 ):
     """rl_zoo3's ``create_test_env``, but for the shared view a :class:`TennisSharedVecEnv` of
     ``n_envs`` / 2 courts (at least one)."""
+    hyperparams = dict(kwargs.get("hyperparams") or {})
+    if "env_kwargs" in hyperparams:  # the run's config.yml: record_video reads only args.yml's
+        kwargs["env_kwargs"] = {**(hyperparams.pop("env_kwargs") or {}), **(kwargs.get("env_kwargs") or {})}
+        kwargs["hyperparams"] = hyperparams
     if env_id != SHARED_ID:
         return _rl_zoo3_create_test_env(env_id, n_envs, stats_path, seed, **kwargs)
     from sb3_tennis.wrappers import TennisSharedVecEnv
@@ -266,6 +294,12 @@ def main(argv: list[str] | None = None) -> None:
         if path is not None and (found := packaged(path)) != path:  # zoo_configs/ from any folder
             args = _without_option(_without_option(args, "--conf-file"), "-conf")
             args += ["--conf-file", found if name is None else f"{found}:{name}"]
+        if path is not None and Path(path).suffix in (".yml", ".yaml") and not Path(packaged(path)).is_file():
+            sys.exit(f"error: config file {path!r} does not exist")
+        optimize = any(a in ("-optimize", "--optimize", "--optimize-hyperparameters") for a in args)
+        if optimize and opts.algo not in HYPERPARAMS_SAMPLER:
+            sys.exit(f"error: rl_zoo3 has no search space for --algo {opts.algo} (it has one for "
+                     f"{sorted(HYPERPARAMS_SAMPLER)}): use python tune.py --algo {opts.algo}")  # fmt: skip
         default_conf = zoo_config_path(opts.algo)
         if opts.conf_file is None and opts.env in ENV_IDS.values():
             if not default_conf.is_file():

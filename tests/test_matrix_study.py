@@ -200,33 +200,40 @@ def test_a_worker_with_max_runs_stops_between_runs_and_the_next_worker_goes_on(t
 
 
 def test_a_run_that_raised_is_logged_and_queued_again_up_to_its_retries(tmp_path, monkeypatch):
-    """An error in a run (a full disk, a bad checkpoint) fails its trial only: the worker logs it,
-    queues a copy (MAX_RETRY in all) and goes on with the grid; the point ends up failed."""
+    """An error in a run (a full disk, a bad checkpoint) fails its trial only: the worker logs it and
+    queues a copy (MAX_RETRY in all); a worker whose runs fail twice in a row stops, so that one broken
+    worker does not use up the grid's retries; --retry-failed queues a failed point anew."""
     study = journal_matrix(tmp_path, seeds=(0,))
     storage = storages.open_storage(str(tmp_path / "journal.log"))
-    launched = []
+    launched, broken = [], {"shared-ddpg"}
 
     def launch(bench, seed, *args, **kwargs):
         launched.append((bench.name, seed))
-        if bench.name == "shared-ddpg":
+        if bench.name in broken:
             raise OSError("no space left on device")
 
     monkeypatch.setattr(ms, "launch", launch)
     monkeypatch.setattr(ms, "read_run", lambda folder: dict.fromkeys(ms.CSV_COLUMNS, 1))
     monkeypatch.setattr(ms, "read_scores", lambda path, episodes=None: {"score": []})
     logged = []
-    assert (
-        ms.work(study, storage, tmp_path / "out", Caps(400), 0, True, log=logged.append) == 2 + ms.MAX_RETRY
-    )
-    assert (
-        launched.count(("shared-ddpg", 0)) == 1 + ms.MAX_RETRY and launched.count(("selfplay-ddpg", 0)) == 1
-    )
+
+    def work():
+        return ms.work(study, storage, tmp_path / "out", Caps(400), 0, True, log=logged.append)
+
+    assert work() == ms.FAILED_IN_A_ROW == 2 and "last 2 runs failed: it stops" in logged[-1]
+    assert launched == [("shared-ddpg", 0)] * 2  # its copy first, then it stopped
+    assert work() == 2 and work() == 1  # the point's last two tries, then the rest of the grid
+    assert launched.count(("shared-ddpg", 0)) == 1 + ms.MAX_RETRY and launched[-1] == ("selfplay-ddpg", 0)
     failures = [line for line in logged if "failed (OSError: no space left on device)" in line]
     assert len(failures) == 1 + ms.MAX_RETRY
     assert all("queued again" in line for line in failures[:-1]) and "not queued again" in failures[-1]
     state = ms.progress(study)
     assert state["failed"] == {("shared-ddpg", 0)} and state["done"] == {("selfplay-ddpg", 0)}
     assert "1 failed: [('shared-ddpg', 0)]" in logged[-1]
+    broken.clear()  # fixed: the failed point is queued again, and runs
+    assert ms.retry_failed(study, log=logged.append) == [("shared-ddpg", 0)]
+    assert work() == 1 and ms.progress(study)["done"] == {("shared-ddpg", 0), ("selfplay-ddpg", 0)}
+    assert ms.retry_failed(study, log=logged.append) == []
 
 
 def test_a_second_copy_of_a_finished_run_runs_nothing_and_counts_as_no_run(tmp_path, monkeypatch):
@@ -296,6 +303,7 @@ def test_bad_matrix_study_flags_are_refused(tmp_path):
         (["--storage", str(tmp_path / "j"), "--max-runs", "0"], "expected a number of runs >= 1"),
         (["--max-runs", "1"], "--max-runs is a flag of a worker of the matrix study: it needs --storage"),
         (["--grace-period", "5"], "--grace-period is a flag of a worker"),
+        (["--retry-failed"], "--retry-failed is a flag of a worker"),
         (
             ["--storage", str(tmp_path / "j"), "--report", "--heartbeat-interval", "2"],
             "--heartbeat-interval is a",

@@ -172,6 +172,19 @@ def test_export_and_list_commands(tiny_runs, tmp_path, monkeypatch, capsys):
     assert capsys.readouterr().out.startswith("maddpg-tiny: joint view, maddpg, local obs, seed 0")
     with pytest.raises(SystemExit, match="independent view"):
         pretrained.main(["export", str(tiny_runs["independent"]), "ind"])
+    (tmp_path / "notes.zip").write_bytes(b"not a zip")  # a stray file hides no policy
+    pretrained.main(["list"])
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("maddpg-tiny: joint view") and lines[1].startswith("notes: ")
+    assert "is no pretrained policy" in lines[1]
+
+
+def test_a_policy_of_an_unknown_algorithm_is_refused_by_name(tiny_runs, tmp_path, monkeypatch):
+    monkeypatch.setenv(pretrained.DIR_ENV, str(tmp_path))
+    pretrained.export(tiny_runs["selfplay"], "odd", tmp_path)
+    monkeypatch.setattr(pretrained, "info", lambda name: {"algo": "sac"})
+    with pytest.raises(ValueError, match=r"'odd' records algo 'sac'; expected one of \['ddpg', 'td3'"):
+        pretrained.load("odd")
 
 
 @pytest.mark.parametrize("name", pretrained.names())

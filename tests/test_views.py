@@ -258,3 +258,12 @@ def test_the_views_clamp_huge_finite_actions_as_the_court_does():
             done = terminated or truncated
         traces.append(trace)
     assert traces[0] == traces[1] and len(traces[0]) > 1
+
+
+def test_the_shared_view_renders_as_gymnasiums_envs_do():
+    assert TennisSharedVecEnv(1).render() is None  # no render mode: no frame
+    env = TennisSharedVecEnv(2, render_mode="rgb_array")
+    env.reset()
+    frame = env.render()
+    assert frame.shape == (360, 600, 3) and frame.dtype == np.uint8
+    assert env.metadata["render_fps"] == TennisSelfPlayEnv.metadata["render_fps"] == 10  # videos at 10 fps

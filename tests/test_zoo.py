@@ -1,10 +1,14 @@
 """zoo_configs/ run by rl_zoo3 itself (and by python -m sb3_tennis.zoo where rl_zoo3 cannot express a
 view or an algorithm); the project's loader and rl_zoo3 read every entry the same way."""
 
+import argparse
+import contextlib
+import io
 import subprocess
 import sys
 
 import gymnasium as gym
+import imageio.v3 as iio
 import numpy as np
 import pytest
 import rl_zoo3.enjoy
@@ -235,6 +239,72 @@ def test_bad_keys_and_unsafe_expressions_are_refused_before_training(tmp_path):
     assert not list(tmp_path.rglob("*.zip"))
 
 
+N100 = ["-n", "100"]
+
+
+@pytest.mark.parametrize(
+    ("env", "entry", "extra", "match"),
+    [
+        ("joint", {"learning_rate": 1e-3}, [], r"n_timesteps: the entry has none, and rl_zoo3 needs one"),
+        ("joint", {"env_kwargs": {"foo": 1}}, N100, r"env_kwargs 'foo' of the joint view .*not an argument"),
+        ("shared", {"env_kwargs": {"n_courts": 0}}, N100, r"n_courts must be a positive integer, got 0"),
+        ("shared", {"env_kwargs": {"n_courts": "two"}}, N100, r"n_courts must be .*, got 'two'"),
+        (
+            "shared",
+            {"train_freq": [1, "episode"]},
+            N100,
+            r"train_freq \[1, 'episode'\]: SB3 trains per episode",
+        ),
+    ],
+)
+def test_what_the_training_command_refuses_the_zoo_refuses_before_its_log_folder(
+    tmp_path, env, entry, extra, match
+):
+    conf = tmp_path / "conf.yml"
+    conf.write_text(yaml.safe_dump({ENV_IDS[env]: entry}))
+    logs = tmp_path / "logs"
+    argv = ["train", "--algo", "td3", "--env", ENV_IDS[env], "-f", str(logs), "--conf-file", str(conf), *FAST]
+    with pytest.raises(SystemExit, match=match):
+        zoo.main([*argv, *extra])
+    assert not list(logs.rglob("*_1"))  # no run folder made
+
+
+def test_a_missing_config_file_and_a_search_rl_zoo3_cannot_sample_are_refused(tmp_path):
+    base = ["train", "--env", ENV_IDS["joint"], "-f", str(tmp_path / "logs"), *FAST]
+    with pytest.raises(SystemExit, match=r"error: config file 'nothere.yml' does not exist"):
+        zoo.main([*base, "--algo", "td3", "--conf-file", "nothere.yml"])
+    with pytest.raises(SystemExit, match=r"no search space for --algo maddpg .*python tune.py --algo maddpg"):
+        zoo.main([*base, "--algo", "maddpg", "-optimize", "--n-trials", "1", "-n", "50"])
+    assert not (tmp_path / "logs").exists()
+
+
+def test_evaluation_and_replay_play_the_entrys_court(tmp_path):
+    conf = tmp_path / "velocity.yml"
+    entry = {"n_timesteps": 100, "env_kwargs": {"n_courts": 2, "observe_ball_velocity": True}}
+    conf.write_text(yaml.safe_dump({ENV_IDS["shared"]: entry}))
+    with zoo.registered(), contextlib.redirect_stdout(io.StringIO()):
+        manager = zoo.TennisExperimentManager(
+            argparse.Namespace(),
+            "td3",
+            ENV_IDS["shared"],
+            log_folder=str(tmp_path),
+            config=str(conf),
+            verbose=0,
+        )
+        raw, _ = manager.read_hyperparameters()
+        manager._preprocess_hyperparams(raw)
+        assert manager.eval_env_kwargs == {"observe_ball_velocity": True}  # rl_zoo3's own: {}
+        assert manager.create_envs(1, eval_env=True).venv.courts.observe_ball_velocity
+    # record_video hands create_test_env the run's config.yml as hyperparams, env_kwargs in it
+    hyperparams = {"normalize": False, "env_kwargs": {"observe_ball_velocity": True}}
+    render = {"render_mode": "rgb_array"}
+    shared = zoo.create_test_env(ENV_IDS["shared"], n_envs=2, hyperparams=hyperparams, env_kwargs=render)
+    assert shared.venv.courts.observe_ball_velocity
+    joint = zoo.create_test_env(ENV_IDS["joint"], n_envs=1, hyperparams=hyperparams, env_kwargs=render)
+    assert joint.get_attr("courts")[0].observe_ball_velocity
+    joint.close()
+
+
 def test_registration_is_scoped_and_the_non_gym_views_explain_themselves():
     with pytest.raises(gym.error.Error, match="VecEnv.*sb3_tennis.zoo"):
         gym.make(ENV_IDS["shared"])
@@ -250,8 +320,6 @@ def test_registration_is_scoped_and_the_non_gym_views_explain_themselves():
 
 
 def frames(video):
-    import imageio.v3 as iio
-
     return iio.imread(video)
 
 
@@ -270,6 +338,7 @@ def test_record_video_writes_the_match(tmp_path, monkeypatch, view):
     (video,) = (saved_run(tmp_path, "td3", env_id)[0] / "videos").glob("*.mp4")
     clip = frames(video)
     assert clip.shape[1:] == (360, 600, 3) and len(clip) >= 20
+    assert iio.immeta(video)["fps"] == 10  # one frame an env step, as the envs' render_fps
     assert clip.std(axis=0).max() > 0  # the ball moves
 
 

@@ -7,7 +7,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from sb3_tennis.core import DONE, MAX_CYCLES, OBSERVE_BALL_VELOCITY, TennisCourts
+from sb3_tennis.core import DONE, MAX_CYCLES, OBSERVE_BALL_VELOCITY, RENDER_FPS, TennisCourts
 from sb3_tennis.wrappers.common import check_obs_mode, episode_info
 
 
@@ -15,7 +15,7 @@ class CourtEnv(gym.Env):
     """A Gymnasium env over one court of the physics core. Subclasses define the spaces and how
     the two rackets' actions and rewards are read from a single agent's."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": RENDER_FPS}
 
     def __init__(
         self,

@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
-from sb3_tennis.core import MAX_CYCLES, N_COURTS, OBSERVE_BALL_VELOCITY, TennisCourts
+from sb3_tennis.core import MAX_CYCLES, N_COURTS, OBSERVE_BALL_VELOCITY, RENDER_FPS, TennisCourts
 from sb3_tennis.wrappers.common import agent_observations, check_obs_mode, episode_info, obs_size
 
 
@@ -56,6 +56,7 @@ class TennisSharedVecEnv(VecEnv):
             raise ValueError(f"render_mode={render_mode!r}; expected None or 'rgb_array'")
         self.render_mode = render_mode
         super().__init__(2 * self.n_courts, observation_space, action_space)
+        self.metadata = {**self.metadata, "render_fps": RENDER_FPS}  # SB3's __init__ sets render_modes only
         self._actions: np.ndarray | None = None
         self._renderer = None
 
@@ -103,9 +104,11 @@ class TennisSharedVecEnv(VecEnv):
         return [self._renderer.draw(self.courts, i) for i in range(self.n_courts)]
 
     def render(self, mode: str | None = None) -> np.ndarray | None:
-        """The first court, as an RGB frame."""
+        """The first court, as an RGB frame; None without a render mode (as Gymnasium's envs)."""
         from sb3_tennis.render import CourtRenderer
 
+        if self.render_mode is None:
+            return None
         self._renderer = self._renderer or CourtRenderer()
         return self._renderer.draw(self.courts, 0)
 
