@@ -38,8 +38,8 @@ of the other in alternating phases: two models in one run, which rl_zoo3 (one mo
 express. This entry point refuses it and names the project's command, which reads the same entry:
 ``python -m sb3_tennis.train --view independent``.
 
-:func:`rl_zoo3_reading` and :func:`project_reading` give what rl_zoo3's ``ExperimentManager`` and the
-project's loader make of the same entry, in one comparable form (they agree: ``tests/test_zoo.py``).
+``tests/zoo_reading.py`` gives what rl_zoo3's ``ExperimentManager`` and the project's loader make of
+the same entry, in one comparable form (``tests/test_zoo.py`` checks that they agree).
 """
 
 from __future__ import annotations

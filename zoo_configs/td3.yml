@@ -1,5 +1,6 @@
 # TD3 on the Tennis views, in rl-baselines3-zoo's schema (entries keyed by env id).
-# Read by `python -m sb3_tennis.train` and by rl_zoo3 itself (--conf-file zoo_configs/td3.yml).
+# Read by `python -m sb3_tennis.train`, by rl_zoo3 itself for the joint and self-play entries
+# (--conf-file zoo_configs/td3.yml) and through `python -m sb3_tennis.zoo` for all of them.
 # Exploration: installed by a callback (sb3_tennis.callbacks.ActionNoiseCallback). noise_type:
 # course-ou is the course code's own process (uniform increments, drifting positive);
 # ornstein-uhlenbeck is SB3's Gaussian one at dt = 1 (rl_zoo3's own noise_type: ornstein-uhlenbeck
