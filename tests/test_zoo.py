@@ -184,7 +184,7 @@ def test_noise_schedules_wrappers_and_expressions_read_alike(tmp_path, env_id):
         "n_timesteps": 1e5,
         "n_envs": 2,
         "learning_rate": "lin_0.002",
-        "train_freq": [1, "episode"],
+        "train_freq": [4, "step"],  # a list in the file, a tuple for SB3
         "noise_type": "normal" if n_actions == 4 else "ornstein-uhlenbeck",
         "noise_std": 0.3,
         "policy_kwargs": "dict(net_arch=dict(pi=[64], qf=[400, 300]), activation_fn=nn.Tanh)",
@@ -198,7 +198,7 @@ def test_noise_schedules_wrappers_and_expressions_read_alike(tmp_path, env_id):
         assert zoo_reading.rl_zoo3_reading("td3", env_id, conf, manager_class=manager) == ours
     kwargs = ours["algo_kwargs"]
     assert kwargs["learning_rate"] == pytest.approx([0.002, 0.001, 0.0])
-    assert kwargs["train_freq"] == (1, "episode")
+    assert kwargs["train_freq"] == (4, "step")
     assert kwargs["policy_kwargs"]["activation_fn"] is parse_expression("nn.Tanh")
     noise_class, noise = kwargs["action_noise"]
     assert noise_class.__name__ == ("NormalActionNoise" if n_actions == 4 else "OrnsteinUhlenbeckActionNoise")
