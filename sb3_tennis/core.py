@@ -348,12 +348,22 @@ def clamp_actions(actions: Any) -> np.ndarray:
     return np.where(np.isfinite(a), np.clip(a, -1.0, 1.0), a)
 
 
-def check_max_cycles(value: int) -> int:
-    """``max_cycles`` as an int, refused unless it is a positive integer."""
+def check_count(value: int, name: str) -> int:
+    """``value`` as an int, refused unless it is a whole number >= 1 (``name`` says what it is)."""
     number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
     if not number or not np.isfinite(value) or int(value) != value or value < 1:
-        raise ValueError(f"max_cycles must be a positive integer, got {value!r}")
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
     return int(value)
+
+
+def check_max_cycles(value: int) -> int:
+    """``max_cycles`` as an int, refused unless it is a positive integer."""
+    return check_count(value, "max_cycles")
+
+
+def check_courts(value: int) -> int:
+    """``n_courts`` as an int, refused unless it is a positive integer."""
+    return check_count(value, "n_courts")
 
 
 def check_flag(value: bool, name: str = "observe_ball_velocity") -> bool:
@@ -361,14 +371,6 @@ def check_flag(value: bool, name: str = "observe_ball_velocity") -> bool:
     if not isinstance(value, (bool, np.bool_)):
         raise ValueError(f"{name} must be true or false, got {value!r}")
     return bool(value)
-
-
-def check_courts(value: int) -> int:
-    """``n_courts`` as an int, refused unless it is a whole number >= 1."""
-    number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-    if not number or not np.isfinite(value) or int(value) != value or value < 1:
-        raise ValueError(f"n_courts must be a positive integer, got {value!r}")
-    return int(value)
 
 
 @dataclass(frozen=True)
