@@ -217,10 +217,11 @@ def run_variant(name: str, seed: int, out: Path, cap_episodes: int, cap_seconds:
     resumes_txt = folder / "resumes.txt"
     resumes = int(resumes_txt.read_text()) if resumes_txt.exists() else 0
     caps = {"total_timesteps": 10**8, "max_episodes": cap_episodes, "max_seconds": cap_seconds}
-    summary = Run(folder).summary()  # finished, and killed before its row: the row, nothing to train
+    run = Run(folder)
+    summary = run.summary()  # finished, and killed before its row: the row, nothing to train
     if summary is not None:
-        cap_episodes, cap_seconds = (Run(folder).setup().get(k) for k in ("max_episodes", "max_seconds"))
-    elif Run(folder).state_json.exists():  # killed before its row: on from its last complete checkpoint
+        cap_episodes, cap_seconds = (run.setup().get(k) for k in ("max_episodes", "max_seconds"))
+    elif run.state_json.exists():  # killed before its row: on from its last complete checkpoint
         atomic_write(resumes_txt, str(resumes + 1).encode())  # before: a run killed again counts it
         try:
             summary = train(Setup(**caps), resume=folder, progress_bar=False, verbose=0)
@@ -240,9 +241,8 @@ def run_variant(name: str, seed: int, out: Path, cap_episodes: int, cap_seconds:
         setup = Setup(view, algo, obs, seed=seed, config=f"{config}:{name}", **caps)
         # a folder without a checkpoint holds nothing to keep (a run killed while it started)
         summary = train(setup, out=folder, overwrite=True, progress_bar=False, verbose=0)
-    caps_row = {"cap_episodes": cap_episodes, "cap_seconds": cap_seconds}
-    row = {"variant": name, "seed": seed, **{k: summary.get(k) for k in COLUMNS[2:-1]}, **caps_row}
-    row["resumes"] = resumes
+    row = {"variant": name, "seed": seed, **{k: summary.get(k) for k in COLUMNS[2:-1]}}
+    row.update(cap_episodes=cap_episodes, cap_seconds=cap_seconds, resumes=resumes)
     append_row(out / "levers.csv", row)
     return row
 

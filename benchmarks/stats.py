@@ -136,15 +136,15 @@ def improvement(
     p_values = [
         scipy_stats.mannwhitneyu(scores[x], scores[y], method=method).pvalue.item() for x, y in tested
     ]
-    adjusted = dict(zip(tested, scipy_stats.false_discovery_control(p_values))) if tested else {}
-    out = {}
-    for (x, y), p in zip(tested, p_values):
-        out[x, y] = {"p_value": p, "adjusted": float(adjusted[x, y]), "significant": adjusted[x, y] < ALPHA}
-    for x, y in pairs:
-        low, high = (float(v) for v in intervals[f"{x},{y}"].ravel())
-        verdict = out.get((x, y), {"p_value": None, "adjusted": None, "significant": None})
-        out[x, y] = {"p": float(points[f"{x},{y}"]), "ci": (low, high), **verdict}
-    return {pair: out[pair] for pair in pairs}
+    verdicts = dict.fromkeys(pairs, {"p_value": None, "adjusted": None, "significant": None})
+    if tested:
+        for pair, p, q in zip(tested, p_values, scipy_stats.false_discovery_control(p_values)):
+            verdicts[pair] = {"p_value": p, "adjusted": float(q), "significant": bool(q < ALPHA)}
+    return {
+        (x, y): {"p": float(points[f"{x},{y}"]), "ci": tuple(float(v) for v in intervals[f"{x},{y}"].ravel()),
+                 **verdicts[x, y]}
+        for x, y in pairs
+    }  # fmt: skip
 
 
 def profiles(
