@@ -809,7 +809,10 @@ def test_a_killed_workers_trial_fails_and_is_retried_by_the_survivor(pg_study, t
 
     deadline = time.monotonic() + 120
     while True:  # the moment: both in a trial, some trial finished, the survivor has trials to go
-        assert time.monotonic() < deadline and victim.poll() is None, "no moment to kill the worker"
+        if victim.poll() is not None:  # it ended by itself: say why
+            err = victim.communicate()[1][-3000:]
+            pytest.fail(f"the worker to kill exited with {victim.returncode}: {err}")
+        assert time.monotonic() < deadline, "no moment to kill the worker"
         trials = pg_trials(pg_study, storage)
         (
             running,
