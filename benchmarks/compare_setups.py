@@ -93,7 +93,8 @@ never solving: a setup that solved on fewer than half its seeds has no median ("
 With ``--storage`` (a journal file or a database URL, as tune.py takes), the command is a worker of
 the matrix as an Optuna study (``benchmarks/matrix_study.py``): the same command on every machine,
 each run recorded in the storage, ``--report``/``--publish`` built from the storage alone, a killed
-worker's run retried by another.
+worker's run retried by another. ``--report``/``--publish`` take several ``--study-name``: one table
+of studies of the same caps, such as a second study of more seeds for the leading setups.
 
 The smoke mode (``--smoke``, into ``benchmarks/results-smoke/`` by default) runs every row of the
 matrix with its own view and algorithm for one seed and 400 timesteps, the entry overridden with tiny
@@ -255,7 +256,7 @@ def run_study(args: argparse.Namespace, out: Path) -> None:
     heartbeat_interval = HEARTBEAT_INTERVAL if args.heartbeat_interval is None else args.heartbeat_interval
     if heartbeat_interval < 1 or (args.grace_period is not None and args.grace_period < 1):
         raise ValueError("--heartbeat-interval and --grace-period: expected seconds >= 1")
-    name = args.study_name or matrix_study.DEFAULT_STUDY
+    names = args.study_name or [matrix_study.DEFAULT_STUDY]
     from sb3_tennis.storages import open_storage, shown_storage, storage_file
 
     if args.report or args.publish:
@@ -266,19 +267,25 @@ def run_study(args: argparse.Namespace, out: Path) -> None:
                 f"{'--publish' if args.publish else '--report'} reads an existing matrix study; storage "
                 f"{args.storage!r} does not exist"
             )
-        try:
-            study = optuna.load_study(study_name=name, storage=open_storage(args.storage))
-        except KeyError:
-            raise ValueError(f"no study {name!r} in {shown_storage(args.storage)}") from None
-        if "matrix" not in study.user_attrs:
-            raise ValueError(f"study {name!r} in {shown_storage(args.storage)} is not a matrix study")
-        rows = matrix_study.rows(study)
-        if args.publish and study.user_attrs["matrix"]["smoke"]:
-            raise ValueError(f"study {name!r} is a smoke benchmark: nothing to publish")
+        storage, studies = open_storage(args.storage), []
+        for name in dict.fromkeys(names):
+            try:
+                studies.append(optuna.load_study(study_name=name, storage=storage))
+            except KeyError:
+                raise ValueError(f"no study {name!r} in {shown_storage(args.storage)}") from None
+            if "matrix" not in studies[-1].user_attrs:
+                raise ValueError(f"study {name!r} in {shown_storage(args.storage)} is not a matrix study")
+            if args.publish and studies[-1].user_attrs["matrix"]["smoke"]:
+                raise ValueError(f"study {name!r} is a smoke benchmark: nothing to publish")
+        rows = matrix_study.combined_rows(studies)
         report_rows(rows, out, ranking=True)
         if args.publish:
             publish(rows, ROOT / "docs", ROOT / "docs" / "benchmark.md")
         return
+    if len(names) > 1:
+        raise ValueError(f"--study-name {' '.join(names)}: a worker works on one study; several are "
+                         "for --report/--publish")  # fmt: skip
+    name = names[0]
     caps, after_solve = _caps(args)
     storage = open_storage(args.storage, heartbeat_interval, args.grace_period)
     study = matrix_study.open_matrix(
@@ -349,7 +356,14 @@ def main(argv: list[str] | None = None) -> None:
         help="a journal file or a database URL (postgresql://..., mysql://..., sqlite:///FILE), as tune.py "
         "takes: run the matrix's points from it, or with --report/--publish report its finished runs",
     )
-    distributed.add_argument("--study-name", default=None, help="the matrix's study (default tennis-matrix)")
+    distributed.add_argument(
+        "--study-name",
+        nargs="+",
+        default=None,
+        metavar="NAME",
+        help="the matrix's study (default tennis-matrix); --report/--publish take several: one table of "
+        "their runs, e.g. a second study of more seeds for some setups",
+    )
     distributed.add_argument(
         "--max-runs",
         type=int,

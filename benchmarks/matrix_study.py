@@ -325,6 +325,35 @@ def work(
         raise Interrupted(stop.signum)
 
 
+def combined_rows(studies: Sequence[optuna.Study]) -> list[dict[str, Any]]:
+    """The finished runs of several matrix studies as one table (:func:`rows`, study by study): one
+    matrix grown by later studies, such as more seeds of the leading setups. Refused when the
+    studies differ in caps, after-solve episodes or mode, when one setup has different entries in
+    two of them, or when a point is in two of them: their runs would not be runs of one matrix."""
+    first = studies[0].user_attrs["matrix"]
+    entries: dict[str, tuple[str, dict[str, Any]]] = {}
+    held: dict[tuple[str, int], str] = {}
+    for study in studies:
+        settings = study.user_attrs["matrix"]
+        differ = [k for k in {*first, *settings} - {"grid", "entries"} if first.get(k) != settings.get(k)]
+        if differ:
+            k = sorted(differ)[0]
+            raise ValueError(f"study {study.study_name!r} has {k} {settings.get(k)!r}, study "
+                             f"{studies[0].study_name!r} {first.get(k)!r}: one report takes studies of "
+                             "the same caps")  # fmt: skip
+        for name, entry in settings["entries"].items():
+            other, old = entries.setdefault(name, (study.study_name, entry))
+            if old != entry:
+                raise ValueError(f"setup {name!r} has another zoo_configs/ entry in study "
+                                 f"{study.study_name!r} than in {other!r}: " + entry_changes(
+                                     {name: old}, {name: entry}))  # fmt: skip
+        for point in points(study):
+            if (other := held.setdefault(point, study.study_name)) != study.study_name:
+                raise ValueError(f"{point[0]} seed {point[1]} is in the grids of studies {other!r} and "
+                                 f"{study.study_name!r}: one report takes each run once")  # fmt: skip
+    return [row for study in studies for row in rows(study)]
+
+
 def rows(study: optuna.Study) -> list[dict[str, Any]]:
     """The runs.csv rows of the study's finished runs (the last COMPLETE trial of each point), in
     the grid's order, each with its ``scores``."""

@@ -16,7 +16,7 @@ import pytest
 
 from benchmarks import compare_setups as cs
 from benchmarks import matrix_study as ms
-from benchmarks.matrix import BY_NAME, BenchSetup, Caps, collect
+from benchmarks.matrix import BY_NAME, CSV_COLUMNS, BenchSetup, Caps, collect
 from sb3_tennis import storages
 from tests.conftest import service_missing
 
@@ -414,3 +414,46 @@ def test_a_stopped_worker_queues_its_run_again_and_the_next_one_finishes_it(tmp_
     done = [t for t in study.get_trials() if t.state == TrialState.COMPLETE]
     assert sorted(ms._point(t) for t in done) == sorted((n, s) for s in (0, 1) for n in SETUPS)
     assert [t for t in done if t.user_attrs.get("interrupted_trial") == stopped.number]
+
+
+def test_a_report_of_several_studies_is_one_table_and_studies_that_differ_are_refused(tmp_path):
+    storage = storages.open_storage(str(tmp_path / "j.log"))
+    setups = [BY_NAME[n] for n in SETUPS]
+
+    def study(name, names, seeds, cap=400):
+        s = ms.open_matrix(storage, name, [BY_NAME[n] for n in names], seeds, Caps(cap), 0, True)
+        for setup, seed in ms.points(s):  # a finished run per point, as a worker records it
+            dists = {"seed": optuna.distributions.CategoricalDistribution(seeds),
+                     "setup": optuna.distributions.CategoricalDistribution(names)}  # fmt: skip
+            row = {**dict.fromkeys(CSV_COLUMNS), "setup": setup, "seed": seed, "view": BY_NAME[setup].view,
+                   "algo": BY_NAME[setup].algo, "obs": "local", "status": "capped",
+                   "solved": False, "best_mean_100": 0.1, "final_mean_100": 0.1, "episodes": 1,
+                   "env_steps": 100 + seed, "gradient_steps": 10, "timesteps": 200, "wall_clock_s": 1.0,
+                   "cap": 400, "resumes": 0, "machine": "m"}  # fmt: skip
+            trial = optuna.trial.create_trial(
+                params={"setup": setup, "seed": seed}, distributions=dists, value=100 + seed,
+                user_attrs={"row": row, "scores": [0.1]},
+            )  # fmt: skip
+            s.add_trial(trial)
+        return s
+
+    first, more = study("m", SETUPS, [0, 1]), study("more", SETUPS[:1], [2, 3])
+    got = [(r["setup"], r["seed"]) for r in ms.combined_rows([first, more])]
+    assert got == [*ms.points(first), ("shared-ddpg", 2), ("shared-ddpg", 3)]
+    with pytest.raises(ValueError, match=r"shared-ddpg seed 1 is in the grids of studies 'm' and 'again'"):
+        ms.combined_rows([first, study("again", SETUPS[:1], [1])])
+    with pytest.raises(ValueError, match=r"study 'capped' has cap 500, study 'm' 400: one report takes"):
+        ms.combined_rows([first, study("capped", SETUPS[:1], [4], 500)])
+    other = ms.open_matrix(storage, "entry", setups[:1], [5], Caps(400), 0, True)
+    other.set_user_attr("matrix", {**other.user_attrs["matrix"], "entries": {"shared-ddpg": {"tau": 1}}})
+    with pytest.raises(
+        ValueError, match=r"setup 'shared-ddpg' has another zoo_configs/ entry in study 'entry'"
+    ):
+        ms.combined_rows([first, other])
+    out = tmp_path / "report"  # the command: several --study-name for a report, one for a worker
+    cs.main(
+        ["--storage", str(tmp_path / "j.log"), "--study-name", "m", "more", "--report", "--out", str(out)]
+    )
+    assert [(r["setup"], int(r["seed"])) for r in cs.read_csv(out / "runs.csv")] == got
+    with pytest.raises(SystemExit, match="--study-name m more: a worker works on one study"):
+        cs.main(["--smoke", "--storage", str(tmp_path / "j.log"), "--study-name", "m", "more"])
