@@ -94,7 +94,10 @@ With ``--storage`` (a journal file or a database URL, as tune.py takes), the com
 the matrix as an Optuna study (``benchmarks/matrix_study.py``): the same command on every machine,
 each run recorded in the storage, ``--report``/``--publish`` built from the storage alone, a killed
 worker's run retried by another. ``--report``/``--publish`` take several ``--study-name``: one table
-of studies of the same caps, such as a second study of more seeds for the leading setups.
+of studies of the same caps, such as a second study of more seeds for the leading setups. They
+train nothing, so they refuse the caps' flags (each run is reported with the caps it ran with);
+``--report --only NAME ... --seeds S ...`` reports those runs only, where ``--publish`` publishes them
+all.
 
 The smoke mode (``--smoke``, into ``benchmarks/results-smoke/`` by default) runs every row of the
 matrix with its own view and algorithm for one seed and 400 timesteps, the entry overridden with tiny
@@ -110,6 +113,7 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run as a script: benchmarks/ is then not importable by itself
@@ -203,6 +207,12 @@ def run_benchmark(
     return done
 
 
+def selected(rows: list[dict[str, Any]], args: argparse.Namespace) -> list[dict[str, Any]]:
+    """The rows of ``--only``'s setups and ``--seeds``' seeds (all where not given), for --report."""
+    names = {s.name for s in select(args.only)}
+    return [r for r in rows if r["setup"] in names and (not args.seeds or int(r["seed"]) in args.seeds)]
+
+
 def _seeds(args: argparse.Namespace) -> list[int]:
     from sb3_tennis.train import check_seed
 
@@ -242,6 +252,7 @@ def _caps(args: argparse.Namespace) -> tuple[Caps, int]:
 
 
 HEARTBEAT_INTERVAL = 30  # seconds, a database storage's default
+TRAINING_FLAGS = ("--cap-timesteps", "--cap-episodes", "--cap-minutes", "--after-solve")
 WORKER_FLAGS = ("--max-runs", "--heartbeat-interval", "--grace-period", "--retry-failed")  # a worker's only
 
 
@@ -277,7 +288,7 @@ def run_study(args: argparse.Namespace, out: Path) -> None:
                 raise ValueError(f"study {name!r} in {shown_storage(args.storage)} is not a matrix study")
             if args.publish and studies[-1].user_attrs["matrix"]["smoke"]:
                 raise ValueError(f"study {name!r} is a smoke benchmark: nothing to publish")
-        rows = matrix_study.combined_rows(studies)
+        rows = selected(matrix_study.combined_rows(studies), args)
         report_rows(rows, out, ranking=True)
         if args.publish:
             publish(rows, ROOT / "docs", ROOT / "docs" / "benchmark.md")
@@ -406,6 +417,15 @@ def main(argv: list[str] | None = None) -> None:
                     print(f"    {s.command(seed, caps=caps, out=out)}")
             return
         out = args.out or (SMOKE_OUT if args.smoke else DEFAULT_OUT)
+        if args.report or args.publish:  # they train nothing: a training flag would be ignored
+            flag = "--publish" if args.publish else "--report"
+            given = [f for f in TRAINING_FLAGS if getattr(args, f.strip("-").replace("-", "_")) is not None]
+            if given:
+                raise ValueError(f"{given[0]} is a training flag: {flag} trains nothing and reports each "
+                                 "run with the caps it ran with")  # fmt: skip
+            if args.publish and (args.only or args.seeds):
+                raise ValueError("--publish publishes every run of the matrix: --only and --seeds are for "
+                                 "--report")  # fmt: skip
         if not (args.report or args.publish):  # training: its flags checked before anything is written
             _seeds(args), _caps(args)
         elif args.storage is None and not Path(out).is_dir():
@@ -424,7 +444,7 @@ def main(argv: list[str] | None = None) -> None:
             kind = json.loads(marker.read_text())["kind"] if marker.is_file() else None
             if args.publish and kind != "full":
                 raise ValueError(f"{out} holds no full benchmark ({marker}: {kind}): nothing to publish")
-            rows = report(out, ranking=True)
+            rows = report_rows(selected(collect(Path(out)), args), out, ranking=True)
             if args.publish:
                 publish(rows, ROOT / "docs", ROOT / "docs" / "benchmark.md")
             return

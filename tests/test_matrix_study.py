@@ -308,6 +308,12 @@ def test_bad_matrix_study_flags_are_refused(tmp_path):
             ["--storage", str(tmp_path / "j"), "--report", "--heartbeat-interval", "2"],
             "--heartbeat-interval is a",
         ),
+        (
+            ["--storage", str(tmp_path / "j"), "--report", "--cap-episodes", "5"],
+            "--cap-episodes is a training flag",
+        ),
+        (["--publish", "--after-solve", "0"], "--after-solve is a training flag: --publish trains nothing"),
+        (["--storage", str(tmp_path / "j"), "--publish", "--seeds", "1"], "--publish publishes every run"),
         (["--storage", str(tmp_path / "j"), "--report"], "--report reads an existing matrix study; storage"),
         (
             ["--storage", str(tmp_path / "j"), "--publish"],
@@ -455,5 +461,11 @@ def test_a_report_of_several_studies_is_one_table_and_studies_that_differ_are_re
         ["--storage", str(tmp_path / "j.log"), "--study-name", "m", "more", "--report", "--out", str(out)]
     )
     assert [(r["setup"], int(r["seed"])) for r in cs.read_csv(out / "runs.csv")] == got
+    cs.main(["--storage", str(tmp_path / "j.log"), "--study-name", "m", "more", "--report", "--out", str(out),
+             "--only", "shared-ddpg", "--seeds", "1", "2"])  # fmt: skip
+    assert [(r["setup"], int(r["seed"])) for r in cs.read_csv(out / "runs.csv")] == [
+        (SETUPS[0], 1),
+        (SETUPS[0], 2),
+    ]
     with pytest.raises(SystemExit, match="--study-name m more: a worker works on one study"):
         cs.main(["--smoke", "--storage", str(tmp_path / "j.log"), "--study-name", "m", "more"])
