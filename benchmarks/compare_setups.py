@@ -256,6 +256,11 @@ TRAINING_FLAGS = ("--cap-timesteps", "--cap-episodes", "--cap-minutes", "--after
 WORKER_FLAGS = ("--max-runs", "--heartbeat-interval", "--grace-period", "--retry-failed")  # a worker's only
 
 
+def _given(args: argparse.Namespace, flags: Sequence[str]) -> list[str]:
+    """The ``flags`` set on the command line (their value is not None)."""
+    return [f for f in flags if getattr(args, f.strip("-").replace("-", "_")) is not None]
+
+
 def run_study(args: argparse.Namespace, out: Path) -> None:
     """--storage: work on the matrix study, or report it."""
     from benchmarks import matrix_study
@@ -419,19 +424,17 @@ def main(argv: list[str] | None = None) -> None:
         out = args.out or (SMOKE_OUT if args.smoke else DEFAULT_OUT)
         if args.report or args.publish:  # they train nothing: a training flag would be ignored
             flag = "--publish" if args.publish else "--report"
-            given = [f for f in TRAINING_FLAGS if getattr(args, f.strip("-").replace("-", "_")) is not None]
-            if given:
+            if given := _given(args, TRAINING_FLAGS):
                 raise ValueError(f"{given[0]} is a training flag: {flag} trains nothing and reports each "
                                  "run with the caps it ran with")  # fmt: skip
             if args.publish and (args.only or args.seeds):
                 raise ValueError("--publish publishes every run of the matrix: --only and --seeds are for "
                                  "--report")  # fmt: skip
-        if not (args.report or args.publish):  # training: its flags checked before anything is written
+            if args.storage is None and not Path(out).is_dir():
+                raise ValueError(f"{flag} reads the run folders under {out}: no such folder")
+        else:  # training: its flags checked before anything is written
             _seeds(args), _caps(args)
-        elif args.storage is None and not Path(out).is_dir():
-            flag = "--publish" if args.publish else "--report"
-            raise ValueError(f"{flag} reads the run folders under {out}: no such folder")
-        worker_flags = [f for f in WORKER_FLAGS if getattr(args, f.strip("-").replace("-", "_")) is not None]
+        worker_flags = _given(args, WORKER_FLAGS)
         if worker_flags and (args.storage is None or args.report or args.publish):
             raise ValueError(f"{worker_flags[0]} is a flag of a worker of the matrix study: it needs "
                              "--storage, and --report/--publish train nothing")  # fmt: skip
