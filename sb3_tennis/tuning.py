@@ -191,9 +191,10 @@ def sample_td3_params(trial: optuna.Trial, view: str) -> dict[str, Any]:
 
 def sample_maddpg_params(trial: optuna.Trial, view: str) -> dict[str, Any]:
     """MADDPG (joint view only) with its MATD3 flags: twin critics, target smoothing (0: none),
-    delayed actors; and one actor for both rackets or one each."""
+    delayed actors; one actor for both rackets or one each; n-step returns."""
     return {
         **_off_policy_params(trial, view),
+        "n_steps": trial.suggest_categorical("n_steps", [1, 3]),
         "share_actor": trial.suggest_categorical("share_actor", [True, False]),
         "twin_critics": trial.suggest_categorical("twin_critics", [True, False]),
         "target_policy_noise": trial.suggest_float("target_policy_noise", 0.0, 0.5),
@@ -216,7 +217,7 @@ ENTRY_SPACE: dict[str, tuple[float, float] | list[Any]] = {
     "batch_size": [64, 128, 256],
     "updates_per_episode": [0, 50, 100, 200, 400],  # UpdatesPerEpisodeCallback; 0: none
     "norm": ["batch", "layer", None],  # course-style networks only (policy_kwargs norm)
-    "n_steps": [1, 3],  # SB3's DDPG and TD3 only
+    "n_steps": [1, 3],
 }
 SPACES = ("wide", "entry")
 
@@ -277,8 +278,7 @@ def entry_values(entry: dict[str, Any], algo: str) -> dict[str, Any]:
     }
     if "norm" in (policy_kwargs := _entry_policy_kwargs(entry)):
         values["norm"] = policy_kwargs["norm"]
-    if algo in ("ddpg", "td3"):
-        values["n_steps"] = entry.get("n_steps", 1)
+    values["n_steps"] = entry.get("n_steps", 1)
     for key, value in values.items():
         space = ENTRY_SPACE[key]
         if isinstance(space, tuple):  # a range: a number (YAML may give "1e-3" as a string)
@@ -322,10 +322,9 @@ def sample_entry_params(trial: optuna.Trial, entry: dict[str, Any], algo: str) -
         params["policy_kwargs"] = (
             "dict(" + ", ".join(f"{k}={expression(v)}" for k, v in policy_kwargs.items()) + ")"
         )
-    if "n_steps" in own:
-        n_steps = trial.suggest_categorical("n_steps", space["n_steps"])
-        if n_steps != 1 or "n_steps" in entry:  # 1 is SB3's default: the entry as it is stays so
-            params["n_steps"] = n_steps
+    n_steps = trial.suggest_categorical("n_steps", space["n_steps"])
+    if n_steps != 1 or "n_steps" in entry:  # 1 is the algorithms' default: the entry as it is stays so
+        params["n_steps"] = n_steps
     return params
 
 

@@ -1,6 +1,7 @@
 """MADDPG: decentralised actors, centralised critics on per-agent rewards, SB3 contracts."""
 
 import inspect
+import warnings
 
 import numpy as np
 import pytest
@@ -282,3 +283,54 @@ def test_an_empty_net_arch_gives_linear_actors_as_in_sb3(joint):
     assert [tuple(w.shape) for w in model.policy.actor.mu.weights] == [(2, 24, 2)]
     sb3 = DDPG("MlpPolicy", joint, policy_kwargs=dict(net_arch=[]), seed=0)
     assert [m for m in sb3.actor.mu if isinstance(m, th.nn.Linear)][0].in_features == 48
+
+
+def fill_both(buffers, n, rng, n_envs=2):
+    """The same random transitions (some terminated, some truncated) into every buffer; each
+    agent's reward as the team reward of SB3's buffers."""
+    for _ in range(n):
+        obs, next_obs = rng.normal(size=(2, n_envs, 48)).astype(np.float32)
+        action = rng.uniform(-1, 1, size=(n_envs, 4)).astype(np.float32)
+        rewards = rng.choice([0.0, 0.1, -0.01], size=(n_envs, 2)).astype(np.float32)
+        done = rng.random(n_envs) < 0.25
+        infos = [{"rewards": r, "TimeLimit.truncated": bool(rng.random() < 0.3)} for r in rewards]
+        for agent, buffer in buffers:
+            reward = rewards.sum(axis=1) if agent is None else rewards[:, agent]
+            buffer.add(obs, next_obs, action, reward, done, infos)
+
+
+@pytest.mark.parametrize("n_transitions", [37, 130])  # part-filled; full and wrapped around
+def test_n_step_returns_are_sb3s_for_each_agents_own_reward(n_transitions):
+    from gymnasium import spaces
+    from stable_baselines3.common.buffers import NStepReplayBuffer
+
+    box = dict(observation_space=spaces.Box(-9, 9, (48,)), action_space=spaces.Box(-1, 1, (4,)), n_envs=2)
+    ours = MultiAgentReplayBuffer(100, **box, n_agents=2, n_steps=3, gamma=0.9)
+    sb3 = [NStepReplayBuffer(100, **box, n_steps=3, gamma=0.9) for _ in range(2)]
+    fill_both([(None, ours), (0, sb3[0]), (1, sb3[1])], n_transitions, np.random.default_rng(3))
+    np.random.seed(1)  # noqa: NPY002 (SB3's buffers sample with NumPy's global generator)
+    mine = ours.sample(256)
+    for agent, buffer in enumerate(sb3):
+        np.random.seed(1)  # noqa: NPY002
+        theirs = buffer.sample(256)
+        assert th.equal(mine.rewards[:, agent : agent + 1], theirs.rewards)
+        for field in ("observations", "actions", "next_observations", "dones", "discounts"):
+            assert th.equal(getattr(mine, field), getattr(theirs, field)), field
+    assert len(set(mine.discounts.flatten().tolist())) > 1  # some cut short by an episode's end
+    assert mine.rewards.shape == (256, 2)
+
+
+def test_maddpg_n_steps_trains_on_n_step_returns_and_is_saved(tmp_path, joint):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # not SB3's warning that a custom buffer ignores n_steps
+        model = MADDPG("MlpPolicy", joint, n_steps=3, **TINY)
+    assert (model.replay_buffer.n_steps, model.replay_buffer.gamma) == (3, model.gamma)
+    model.learn(120)
+    assert model.replay_buffer.sample(32).discounts is not None
+    one_step = MADDPG("MlpPolicy", joint, **TINY).learn(20)
+    assert one_step.replay_buffer.sample(1).discounts is None  # n_steps 1: one-step samples, as before
+    model.save(tmp_path / "m.zip")
+    loaded = MADDPG.load(tmp_path / "m.zip", env=joint)
+    assert (loaded.n_steps, loaded.replay_buffer.n_steps) == (3, 3)
+    with pytest.raises(ValueError, match=r"n_steps=0: expected an integer >= 1"):
+        MADDPG("MlpPolicy", joint, n_steps=0, **TINY)

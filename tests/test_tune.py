@@ -229,6 +229,7 @@ def test_every_search_space_gives_entries_that_build_a_model(algo, view, tmp_pat
         env = make_env(view, "local", hp, 0, "player_0" if view == "independent" else None)
         model = algo_class(hp.policy, env, device="cpu", **hp.algo_kwargs)
         assert model.gamma == pytest.approx(1 - trial.params["one_minus_gamma"])
+        assert model.n_steps == trial.params["n_steps"]  # n-step returns, MADDPG's too
         if view == "selfplay":  # the project's self-play callback stays in the entry
             assert any("SelfPlayCallback" in callback_name(c) for c in entry["callback"])
         if view in ("joint", "selfplay") and algo != "maddpg":  # gym views: plain rl_zoo3 reads it alike
@@ -272,6 +273,7 @@ def test_the_entry_space_moves_only_its_levers_of_the_views_entry(algo, view):
         env = make_env(view, "local", hp, 0, "player_0" if view == "independent" else None)
         model = algo_class(hp.policy, env, device="cpu", **hp.algo_kwargs)
         assert model.learning_rate == trial.params["learning_rate"] and model.tau == trial.params["tau"]
+        assert model.n_steps == trial.params["n_steps"]
         env.close()
         study.tell(trial, 0.0)
 

@@ -3,6 +3,7 @@ Environments" (https://arxiv.org/abs/1706.02275), with the TD3 refinements as fl
 
 from __future__ import annotations
 
+import warnings
 from typing import Any, ClassVar
 
 import numpy as np
@@ -22,11 +23,24 @@ from sb3_tennis.maddpg.policies import MADDPGPolicy, check_split
 class MultiAgentReplayBuffer(ReplayBuffer):
     """A replay buffer that also keeps every agent's own reward, read from ``info["rewards"]``
     (the joint view puts them there). Samples carry them as ``rewards`` of shape
-    ``(batch, n_agents)``; the team reward SB3 passes in is not used."""
+    ``(batch, n_agents)``; the team reward SB3 passes in is not used.
 
-    def __init__(self, *args: Any, n_agents: int = 2, **kwargs: Any) -> None:
+    ``n_steps`` > 1 gives n-step returns as SB3's ``NStepReplayBuffer`` computes them, for each
+    agent's own reward: the rewards of a sample's transition and the ``n_steps - 1`` after it,
+    discounted by ``gamma`` and cut at the first that ends its episode (or at the newest one
+    stored), with the observation after the last of them and ``discounts`` = ``gamma`` ** their
+    number.
+    """
+
+    def __init__(
+        self, *args: Any, n_agents: int = 2, n_steps: int = 1, gamma: float = 0.99, **kwargs: Any
+    ) -> None:
         super().__init__(*args, **kwargs)
-        self.n_agents = n_agents
+        if not (isinstance(n_steps, (int, np.integer)) and n_steps >= 1):
+            raise ValueError(f"n_steps={n_steps!r}: expected an integer >= 1")
+        if n_steps > 1 and self.optimize_memory_usage:
+            raise ValueError("n_steps > 1 needs optimize_memory_usage=False (as SB3's NStepReplayBuffer)")
+        self.n_agents, self.n_steps, self.gamma = n_agents, int(n_steps), gamma
         self.agent_rewards = np.zeros((self.buffer_size, self.n_envs, n_agents), dtype=np.float32)
 
     def add(self, obs, next_obs, action, reward, done, infos: list[dict[str, Any]]) -> None:
@@ -45,6 +59,8 @@ class MultiAgentReplayBuffer(ReplayBuffer):
     def _get_samples(self, batch_inds: np.ndarray, env=None) -> ReplayBufferSamples:
         # SB3's global-RNG sampling, as in ReplayBuffer._get_samples (seeded by the model's seed)
         env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))  # noqa: NPY002
+        if self.n_steps > 1:
+            return self._n_step_samples(batch_inds, env_indices, env)
         if self.optimize_memory_usage:
             next_obs = self.observations[(batch_inds + 1) % self.buffer_size, env_indices, :]
         else:
@@ -57,6 +73,29 @@ class MultiAgentReplayBuffer(ReplayBuffer):
                 -1, 1
             ),
             self._normalize_reward(self.agent_rewards[batch_inds, env_indices], env),  # VecNormalize's
+        )
+        return ReplayBufferSamples(*tuple(map(self.to_torch, data)))
+
+    def _n_step_samples(
+        self, batch_inds: np.ndarray, env_indices: np.ndarray, env=None
+    ) -> ReplayBufferSamples:
+        steps = np.arange(self.n_steps)
+        indices = (batch_inds[:, None] + steps) % self.buffer_size  # (batch, n_steps)
+        rows = env_indices[:, None]
+        newest = (self.pos - 1) % self.buffer_size  # its successor is not stored yet: a cut
+        ends = np.logical_or(self.dones[indices, rows], self.timeouts[indices, rows]) | (indices == newest)
+        last = np.where(ends.any(axis=1), ends.argmax(axis=1), self.n_steps - 1)  # the final step kept
+        kept = steps <= last[:, None]  # (batch, n_steps)
+        weights = (self.gamma ** steps.astype(np.float32) * kept)[:, :, None]  # SB3's float32 powers
+        rewards = self._normalize_reward(self.agent_rewards[indices, rows], env)  # (batch, n_steps, agents)
+        final = (batch_inds + last) % self.buffer_size
+        data = (
+            self._normalize_obs(self.observations[batch_inds, env_indices, :], env),
+            self.actions[batch_inds, env_indices, :],
+            self._normalize_obs(self.next_observations[final, env_indices, :], env),
+            (self.dones[final, env_indices] * (1 - self.timeouts[final, env_indices])).reshape(-1, 1),
+            (rewards * weights).sum(axis=1),  # (batch, agents)
+            self.gamma ** kept.sum(axis=1, keepdims=True).astype(np.float32),
         )
         return ReplayBufferSamples(*tuple(map(self.to_torch, data)))
 
@@ -102,7 +141,10 @@ class MADDPG(TD3):
         :class:`MultiAgentReplayBuffer`, which keeps every agent's own reward; another class must
         take its ``n_agents`` keyword and sample rewards of shape ``(batch, n_agents)``.
     :param replay_buffer_kwargs: Keyword arguments to pass to the replay buffer on creation
-        (``n_agents`` is set from the agent split).
+        (``n_agents`` is set from the agent split, and ``n_steps`` and ``gamma`` when ``n_steps`` > 1).
+    :param n_steps: n-step returns, each agent's own (as TD3's ``n_steps``, through
+        :class:`MultiAgentReplayBuffer`; another ``replay_buffer_class`` must take ``n_steps`` and
+        ``gamma`` to use it). 1 (the default): one-step targets, as in the paper.
     :param twin_critics: Two critics per agent, the target takes their minimum (TD3's clipped
         double Q). Off by default (the paper's single critic).
     :param target_policy_noise: Standard deviation of Gaussian noise added to target policy
@@ -145,6 +187,7 @@ class MADDPG(TD3):
         target_policy_noise: float = 0.0,
         target_noise_clip: float = 0.5,
         policy_delay: int = 1,
+        n_steps: int = 1,
         share_actor: bool = False,
         policy_kwargs: dict[str, Any] | None = None,
         tensorboard_log: str | None = None,
@@ -168,6 +211,7 @@ class MADDPG(TD3):
             action_noise=action_noise,
             replay_buffer_class=replay_buffer_class or MultiAgentReplayBuffer,
             replay_buffer_kwargs=replay_buffer_kwargs,
+            n_steps=n_steps,
             policy_delay=policy_delay,
             target_policy_noise=target_policy_noise,
             target_noise_clip=target_noise_clip,
@@ -208,7 +252,11 @@ class MADDPG(TD3):
             )
         self.policy_kwargs.update(agent_split=split, **own)
         self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "n_agents": self.n_agents}
-        super()._setup_model()
+        if self.n_steps != 1:  # the buffer computes them (and refuses a bad n_steps): SB3's warning is moot
+            self.replay_buffer_kwargs.update(n_steps=self.n_steps, gamma=self.gamma)
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=r"`n_steps=\d+` is ignored because a custom")
+            super()._setup_model()
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         self.policy.set_training_mode(True)
