@@ -138,6 +138,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
         ],
     ),
     "maddpg-course": {"view": "joint", "algo": "maddpg", "entry": "maddpg:course"},
+    # MADDPG's entry of the comparison (the default's recipe, joint view), 3-step returns per agent
+    "maddpg-nstep3": {"view": "joint", "algo": "maddpg", "n_steps": 3},
     # the seed report's configuration (independent DDPG, its hyperparameters, the course's noise)
     "seed-report": {"view": "independent", "entry": "ddpg:seed-report"},
     # ... with both learners learning at every step from every court step (local critics)
