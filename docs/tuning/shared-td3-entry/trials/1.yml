@@ -1,0 +1,20 @@
+# tune.py trial 1. Train: python -m sb3_tennis.train --view shared --algo td3 --obs local --config docs/tuning/shared-td3-entry/trials/1.yml
+sb3_tennis/TennisShared-v0:
+  n_timesteps: 2000000
+  env_kwargs:
+    n_courts: 1
+  policy: CoursePolicy
+  policy_kwargs: dict(net_arch=[128, 128], norm='layer')
+  learning_rate: 7.326991267967857e-05
+  buffer_size: 100000
+  batch_size: 128
+  tau: 0.001319952039287552
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 4
+  learning_starts: 64
+  callback:
+  - sb3_tennis.callbacks.ActionNoiseCallback:
+      noise_type: course-ou
+      sigma: 0.10676561597613445
+      theta: 0.15
