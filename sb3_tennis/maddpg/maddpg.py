@@ -141,7 +141,7 @@ class MADDPG(TD3):
         :class:`MultiAgentReplayBuffer`, which keeps every agent's own reward; another class must
         take its ``n_agents`` keyword and sample rewards of shape ``(batch, n_agents)``.
     :param replay_buffer_kwargs: Keyword arguments to pass to the replay buffer on creation
-        (``n_agents`` is set from the agent split, and ``n_steps`` and ``gamma`` when ``n_steps`` > 1).
+        (``n_agents`` is set from the agent split, and ``n_steps`` and ``gamma`` unless ``n_steps`` is 1).
     :param n_steps: n-step returns, each agent's own (as TD3's ``n_steps``, through
         :class:`MultiAgentReplayBuffer`; another ``replay_buffer_class`` must take ``n_steps`` and
         ``gamma`` to use it). 1 (the default): one-step targets, as in the paper.
