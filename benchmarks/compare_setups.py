@@ -50,8 +50,7 @@ processes off the same run, so several copies can share one ``--out``; on severa
 ``--run NAME --seed S`` there and copy the run folders into one ``--out`` for ``--report``. The
 hyperparameters are the zoo entries as they are when a run starts (run.yml keeps them; a resumed run
 goes on with its own, with a warning when the entry has changed since). The independent view trains
-in phases of 2,000 timesteps per learner and checks the cap between phases, so its runs end up to
-4,000 timesteps past it.
+in phases of 2,000 timesteps per learner, each cut to what is left of the budget.
 
 Recorded per run (``<out>/runs.csv``, rewritten from the run folders after every run):
 
@@ -110,6 +109,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -243,8 +243,8 @@ def _caps(args: argparse.Namespace) -> tuple[Caps, int]:
         ("--cap-episodes", episodes, 0),
         ("--after-solve", after_solve, 0),
     ):
-        if value < low:
-            raise ValueError(f"{flag} {value:g}: expected a number >= {low}")
+        if not (math.isfinite(value) and float(value).is_integer() and value >= low):
+            raise ValueError(f"{flag} {value:g}: expected a whole number >= {low}")
     minutes = args.cap_minutes
     if minutes is not None and not minutes > 0:
         raise ValueError(f"--cap-minutes {minutes:g}: expected minutes > 0")
@@ -410,6 +410,9 @@ def main(argv: list[str] | None = None) -> None:
     try:
         if (args.run is None) != (args.seed is None):
             raise ValueError("--run NAME and --seed S go together")
+        if args.run is not None and (args.only or args.seeds):
+            flag = "--only" if args.only else "--seeds"
+            raise ValueError(f"--run NAME --seed S is exactly one run: leave out {flag}")
         if args.list:  # each selected row's command with the seeds, caps and folder given
             if args.smoke:
                 raise ValueError("--list prints training commands; --smoke's tiny nets have none: drop one")

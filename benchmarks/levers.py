@@ -38,7 +38,7 @@ if str(ROOT) not in sys.path:  # run as a script: benchmarks/ is then not import
 from benchmarks.matrix import SEED_REPORT_EPISODES  # noqa: E402
 from benchmarks.report import _median_with_unsolved, _num, read_csv  # noqa: E402
 from sb3_tennis.config import read_entry  # noqa: E402
-from sb3_tennis.run import Run, atomic_write, cpu_of  # noqa: E402
+from sb3_tennis.run import Run, RunBusy, atomic_write, cpu_of  # noqa: E402
 from sb3_tennis.train import Setup, train, zoo_config_path  # noqa: E402
 
 DEFAULT_OUT = ROOT / "benchmarks" / "results-levers"
@@ -413,7 +413,12 @@ def main(argv: list[str] | None = None) -> None:
                 if (name, seed) in done_runs(args.out):  # read again: another process may have written it
                     print(f"{name} seed {seed}: in {args.out / 'levers.csv'} already, skipped", flush=True)
                     continue
-                print(run_variant(name, seed, args.out, args.cap_episodes, args.cap_seconds), flush=True)
+                try:
+                    row = run_variant(name, seed, args.out, args.cap_episodes, args.cap_seconds)
+                except RunBusy as e:  # another process trains it: the next run, as compare_setups does
+                    print(f"{name} seed {seed}: skipped, {e}", flush=True)
+                    continue
+                print(row, flush=True)
     except ValueError as e:
         sys.exit(f"error: {e}")
 

@@ -245,7 +245,7 @@ VALUE_RULES: dict[str, tuple[str, Callable[[Any], bool]]] = {
         lambda v: is_int(v) and (v >= 1 or v == -1),
     ),
     "n_steps": ("an integer >= 1", _at_least(1)),
-    "noise_type": ("a string ('normal' or 'ornstein-uhlenbeck')", lambda v: isinstance(v, str)),
+    "noise_type": ("'normal' or 'ornstein-uhlenbeck'", lambda v: v in ("normal", "ornstein-uhlenbeck")),
     "noise_std": ("a number >= 0", lambda v: is_number(v) and v >= 0),
     "policy_delay": ("an integer >= 1", _at_least(1)),
     "target_policy_noise": ("a number >= 0", lambda v: is_number(v) and v >= 0),
@@ -264,6 +264,9 @@ def check_values(entry: dict[str, Any]) -> None:
             raise ValueError(f"{key}: {value!r} is not {VALUE_RULES[key][0]}")
     if "noise_type" in entry and "noise_std" not in entry:
         raise ValueError(f"noise_type {entry['noise_type']!r} needs noise_std (its standard deviation)")
+    if "noise_std" in entry and "noise_type" not in entry:
+        kinds = VALUE_RULES["noise_type"][0]
+        raise ValueError(f"noise_std {entry['noise_std']!r} needs noise_type (its kind: {kinds})")
 
 
 def check_policy_kwargs(policy_kwargs: dict[str, Any]) -> None:
@@ -415,8 +418,8 @@ def make_action_noise(noise_type: str, std: float, n_actions: int, **ou_kwargs: 
     from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
 
     mean, sigma = np.zeros(n_actions), std * np.ones(n_actions)
-    if "normal" in noise_type:
+    if noise_type == "normal":
         return NormalActionNoise(mean, sigma)
-    if "ornstein-uhlenbeck" in noise_type:
+    if noise_type == "ornstein-uhlenbeck":
         return OrnsteinUhlenbeckActionNoise(mean, sigma, **ou_kwargs)
     raise ValueError(f"unknown noise_type {noise_type!r}; expected 'normal' or 'ornstein-uhlenbeck'")

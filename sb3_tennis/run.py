@@ -51,6 +51,10 @@ class CheckpointError(ValueError):
     """A checkpoint that is missing, incomplete or inconsistent: it is not resumed from."""
 
 
+class RunBusy(ValueError):
+    """The run folder is being trained by another process (:meth:`Run.claimed`)."""
+
+
 def check_output(path: str | Path, flag: str, overwrite: bool = True, files: Sequence[str] = ()) -> Path:
     """An output of a command, checked before any work (``flag`` names it in messages): a file, or
     with ``files`` a folder that gets those files. The nearest existing folder it is made in must be
@@ -205,7 +209,7 @@ class Run:
             try:
                 fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
-                raise ValueError(
+                raise RunBusy(
                     f"run folder {str(self.dir)!r} is being trained by another process: wait for it to "
                     "end, or train into another --out"
                 ) from None
@@ -364,7 +368,7 @@ class Run:
         for name, env, timesteps in zip(self.names, envs, state["timesteps"]):
             path = self.model_file(folder, name)
             try:
-                model = algo_class.load(path, env=env, device="cpu")
+                model = algo_class.load(path, env=env, device="cpu", tensorboard_log=str(self.tb))
             except Exception as e:
                 raise CheckpointError(f"cannot load the model {path}: {type(e).__name__}: {e}") from e
             if int(model.num_timesteps) != int(timesteps):

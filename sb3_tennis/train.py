@@ -42,7 +42,8 @@ OBS = views.OBS
 ENV_IDS = {name: view.env_id for name, view in views.REGISTRY.items()}
 DEFAULT_VIEW, DEFAULT_ALGO = views.DEFAULT, "ddpg"  # make train: the measured best (docs/benchmark.md)
 CHECKPOINT_EVERY = 20_000  # model timesteps between checkpoints
-MAX_SEED = 2**31 - 1  # a run's seeds go up to seed + 1001 (its learners, its courts), under SB3's 2**32
+LEARNER_SEEDS = 1000  # learner i's model and courts: seed + 1000 i (court j of it + j)
+MAX_SEED = 2**31 - 1  # so a run's seeds stay under SB3's 2**32
 
 
 def check_seed(seed: int, label: str = "seed") -> None:
@@ -333,8 +334,9 @@ def train(
             if freq[1] != "step":  # SB3's (n, "episode") form
                 raise ValueError(f"UpdatesPerEpisodeCallback needs train_freq in steps; the entry has {freq}")
         model_callbacks.append(own)
+    seeds = [setup.seed + LEARNER_SEEDS * i for i in range(view.models)]  # a learner's model and court
     envs = [
-        view.build(setup.obs, hp.env_kwargs, setup.seed + 1000 * i, hp.n_envs, hp.env_wrappers, model=i)
+        view.build(setup.obs, hp.env_kwargs, seeds[i], hp.n_envs, hp.env_wrappers, model=i)
         for i in range(view.models)
     ]
     check_train_freq(freq, envs[0].num_envs, setup.view)
@@ -348,7 +350,7 @@ def train(
                 algo_class(
                     hp.policy,
                     env,
-                    seed=setup.seed + i,
+                    seed=seeds[i],  # SB3 seeds the env with it again: the same seeds as above
                     tensorboard_log=str(run.tb),
                     device="cpu",
                     verbose=0,

@@ -124,7 +124,10 @@ class View:
 
         def wrap(env: Any) -> Any:
             for wrapper, wrapper_kwargs in env_wrappers:
-                env = wrapper(env, **wrapper_kwargs)
+                try:
+                    env = wrapper(env, **wrapper_kwargs)
+                except TypeError as e:
+                    raise ValueError(f"env_wrapper {wrapper.__name__} with {wrapper_kwargs}: {e}") from e
             return env
 
         try:

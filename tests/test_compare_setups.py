@@ -431,10 +431,15 @@ def test_the_ranking_leaves_out_unfinished_runs_and_names_them(tmp_path, monkeyp
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["--cap-timesteps", "0"], "--cap-timesteps 0: expected a number >= 1"),
-        (["--cap-episodes", "-1"], "--cap-episodes -1: expected a number >= 0"),
+        (["--cap-timesteps", "0"], "--cap-timesteps 0: expected a whole number >= 1"),
+        (["--cap-timesteps", "1.7"], "--cap-timesteps 1.7: expected a whole number >= 1"),
+        (["--cap-timesteps", "inf"], "--cap-timesteps inf: expected a whole number >= 1"),
+        (["--cap-timesteps", "nan"], "--cap-timesteps nan: expected a whole number >= 1"),
+        (["--cap-episodes", "-1"], "--cap-episodes -1: expected a whole number >= 0"),
         (["--cap-minutes", "-1"], "--cap-minutes -1: expected minutes > 0"),
-        (["--after-solve", "-3"], "--after-solve -3: expected a number >= 0"),
+        (["--after-solve", "-3"], "--after-solve -3: expected a whole number >= 0"),
+        (["--run", "maddpg", "--seed", "0", "--only", "joint-td3"], "exactly one run: leave out --only$"),
+        (["--run", "maddpg", "--seed", "0", "--seeds", "5"], "exactly one run: leave out --seeds$"),
         (["--seeds", "0", "-1"], "seed -1: expected an integer from 0 to 2147483647"),
         (["--run", "shared-ddpg", "--seed", str(2**32)], "seed 4294967296: expected an integer from 0"),
         (["--report", "--out", "missing"], "--report reads the run folders under missing: no such folder"),

@@ -197,6 +197,25 @@ def test_a_refused_resume_does_not_count_as_one(tmp_path, monkeypatch):
     assert (folder / "resumes.txt").read_text() == "2"
 
 
+def test_a_run_another_process_trains_is_skipped_and_the_next_runs(tmp_path, monkeypatch, capsys):
+    from sb3_tennis.run import Run
+
+    trained = []
+
+    def fake_train(setup, out=None, **kwargs):
+        with Run(out).claimed():  # seed 0's folder is held below: refused as train() refuses it
+            trained.append(setup.seed)
+        return {"solved_at": 5, "episodes": 5, "stopped_by": "solved"}
+
+    monkeypatch.setattr(levers, "train", fake_train)
+    with Run(tmp_path / "course" / "seed0").claimed():  # another process's run (a lock is per open file)
+        levers.main(["course", "--seed", "0", "1", "--out", str(tmp_path)])
+    assert trained == [1]
+    assert "course seed 0: skipped, run folder" in capsys.readouterr().out
+    rows = list(csv.DictReader(open(tmp_path / "levers.csv")))
+    assert [(r["variant"], r["seed"]) for r in rows] == [("course", "1")]
+
+
 @pytest.mark.parametrize("flag", ["--report", "--rank"])
 def test_report_and_rank_without_runs_say_so(flag, tmp_path, capsys):
     with pytest.raises(SystemExit):

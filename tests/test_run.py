@@ -209,6 +209,16 @@ def test_resume_takes_a_new_budget_and_no_stop_trains_a_solved_run_on(run_copy, 
     assert json.loads(captured.out.splitlines()[-1])["timesteps"] == BUDGET + 100
 
 
+def test_a_moved_run_resumes_with_its_tensorboard_logs_in_its_own_folder(trained, run_copy):
+    before = files_of(trained / "tb")
+    resume(run_copy, BUDGET + 50)
+    assert files_of(trained / "tb") == before  # the folder it was copied from: not written to
+    logs = {p.parent.name for p in (run_copy / "tb").rglob("events.out.tfevents.*")}
+    copied = {p.parent.name for p in (trained / "tb").rglob("events.out.tfevents.*")}
+    assert logs and logs == copied  # the resumed run logs to its own copy of the run's log folder
+    assert len(list((run_copy / "tb").rglob("events.out.tfevents.*"))) > len(before)
+
+
 # --- checkpoints: whole, checked, never cutting scores.csv ----------------------------------------
 def damage(folder: Path, what: str) -> None:
     run = Run(folder)

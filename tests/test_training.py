@@ -3,6 +3,7 @@
 import json
 import shutil
 import sys
+import zipfile
 
 import numpy as np
 import pytest
@@ -247,6 +248,20 @@ def test_training_command_writes_every_file_and_resumes(tmp_path, view):
 
 
 @pytest.mark.slow
+def test_the_independent_learners_draw_from_seeds_of_their_own(tmp_path):
+    """Learner i's model and courts are seeded seed + 1000 i: the learners of a run, and those of
+    neighbouring seeds, share no seed (SB3 seeds a model's env again with the model's seed)."""
+    config = tiny_config(tmp_path, n_envs=2)
+    setup = Setup("independent", "ddpg", config=config, seed=7, total_timesteps=200, phase_steps=100)
+    train(setup, tmp_path / "run", progress_bar=False, verbose=0)
+    seeds = []
+    for i in range(2):
+        with zipfile.ZipFile(tmp_path / "run" / f"model_player_{i}.zip") as z:
+            seeds.append(json.loads(z.read("data"))["seed"])
+    assert seeds == [7, 1007]
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("view", ["shared", "selfplay"])
 def test_a_resumed_run_is_deterministic_from_its_checkpoint(tmp_path, view):
     setup = Setup(view=view, algo="ddpg", config=tiny_config(tmp_path), total_timesteps=400)
@@ -352,6 +367,15 @@ def test_configs_name_classes_of_the_right_kind_only(tmp_path, monkeypatch, key,
     assert not (tmp_path / "pwned").exists() and not (tmp_path / "run").exists()
 
 
+def test_an_env_wrapper_with_bad_arguments_is_named_before_anything_is_written(tmp_path):
+    wrapper = [{"gymnasium.wrappers.TimeLimit": {"max_steps": 50}}]  # its argument: max_episode_steps
+    config = tiny_config(tmp_path, env_wrapper=wrapper)
+    message = r"error: env_wrapper TimeLimit with \{'max_steps': 50\}: .*unexpected keyword .*'max_steps'"
+    with pytest.raises(SystemExit, match=message):
+        train_main(["--view", "joint", "--config", config, "--out", str(tmp_path / "run")])
+    assert not (tmp_path / "run").exists()
+
+
 @pytest.mark.parametrize(
     "callback, message",
     [
@@ -422,6 +446,8 @@ def test_classes_of_the_right_kind_are_accepted():
     "key, value, message",
     [
         ("batch_size", "big", "'big' is not an integer >= 1"),
+        ("noise_type", "abnormal", "'abnormal' is not 'normal' or 'ornstein-uhlenbeck'"),
+        ("noise_type", "ornstein-uhlenbeck ", "'ornstein-uhlenbeck ' is not 'normal' or 'ornstein"),
         ("batch_size", 32.5, "32.5 is not an integer >= 1"),
         ("batch_size", 0, "0 is not an integer >= 1"),
         ("batch_size", True, "True is not an integer >= 1"),
@@ -452,8 +478,15 @@ def test_config_values_of_the_wrong_type_or_range_are_refused_naming_the_key(tmp
     with pytest.raises(ValueError, match=message):  # before training: no run folder
         train(Setup(view="joint", algo="td3", config=tiny_config(tmp_path, **{key: value})), tmp_path / "run")
     assert not (tmp_path / "run").exists()
+
+
+def test_noise_type_and_noise_std_go_together():
     with pytest.raises(ValueError, match="noise_type 'normal' needs noise_std"):
         resolve({"noise_type": "normal"}, TD3)
+    with pytest.raises(ValueError, match=r"noise_std 0.3 needs noise_type \(its kind: 'normal' or 'ornstein"):
+        resolve({"noise_std": 0.3}, TD3)
+    noise = resolve({"noise_type": "ornstein-uhlenbeck", "noise_std": 0.3}, TD3).algo_kwargs["action_noise"]
+    assert type(noise).__name__ == "OrnsteinUhlenbeckActionNoise" and noise._sigma.tolist() == [0.3, 0.3]
 
 
 def test_an_entry_that_is_not_a_mapping_is_refused(tmp_path):
