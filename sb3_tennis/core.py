@@ -341,6 +341,16 @@ N_COURTS = 1  # courts of the shared view (and of a core) unless told otherwise
 RENDER_FPS = 10  # frames a second of a rendered match: one env step a frame, 0.1 s of the court's time
 
 
+def warn_no_render_mode(env: object) -> None:
+    """What Gymnasium's and PettingZoo's envs say when ``render()`` is called without a render mode."""
+    from gymnasium import logger
+
+    modes = getattr(env, "metadata", {}).get("render_modes", [])
+    logger.warn(
+        f"{type(env).__name__}.render() without a render_mode gives no frame: make it with one of {modes}"
+    )
+
+
 def clamp_actions(actions: Any) -> np.ndarray:
     """``actions`` as float64, finite values clamped to [-1, 1] as the court clamps them (so that a
     finite value beyond float32's range is clamped rather than cast to inf); others are left as they are."""

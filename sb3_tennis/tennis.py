@@ -18,6 +18,7 @@ from sb3_tennis.core import (
     RENDER_FPS,
     TennisCourts,
     check_max_cycles,
+    warn_no_render_mode,
 )
 
 AGENTS = ("player_0", "player_1")
@@ -223,6 +224,7 @@ class TennisParallelEnv(ParallelEnv):
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
+            warn_no_render_mode(self)
             return None
         from sb3_tennis.render import CourtRenderer
 

@@ -146,3 +146,22 @@ print("rl_zoo3" in sys.modules)
         "alternating phases",
         "False",
     ]
+
+
+@pytest.mark.parametrize(
+    "imports",
+    ["import sb3_tennis\nimport stable_baselines3", "import stable_baselines3\nimport sb3_tennis"],
+)
+def test_the_policy_alias_works_whichever_is_imported_first(imports):
+    out = run(
+        imports
+        + """
+import gymnasium as gym
+from stable_baselines3 import DDPG, TD3
+
+for algo in (DDPG, TD3):
+    model = algo("CoursePolicy", gym.make("sb3_tennis/TennisJoint-v0"), learning_starts=0)
+    print(type(model.policy).__name__)
+"""
+    )
+    assert out.split() == ["CoursePolicy", "CoursePolicy"]

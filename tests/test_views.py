@@ -206,6 +206,13 @@ def test_bad_view_arguments():
         TennisSelfPlayEnv(opponent=42)
     with pytest.raises(ValueError, match=r"shape \(5, 2\), expected \(4, 2\)"):
         TennisSharedVecEnv(2).step(np.zeros((5, 2)))
+    shared = TennisSharedVecEnv(1)
+    shared.reset()
+    shared.step_async(np.full((2, 2), np.nan))
+    with pytest.raises(ValueError, match="non-finite action"):
+        shared.step_wait()
+    with pytest.raises(RuntimeError, match="without step_async"):  # the refused actions are not kept
+        shared.step_wait()
     with pytest.raises(ValueError, match=r"expected \(4,\)"):
         env = TennisJointEnv()
         env.reset(seed=0)
@@ -261,9 +268,24 @@ def test_the_views_clamp_huge_finite_actions_as_the_court_does():
 
 
 def test_the_shared_view_renders_as_gymnasiums_envs_do():
-    assert TennisSharedVecEnv(1).render() is None  # no render mode: no frame
+    for env in (TennisSharedVecEnv(1), TennisSelfPlayEnv(), TennisParallelEnv()):
+        env.reset()
+        with pytest.warns(UserWarning, match=r"render\(\) without a render_mode gives no frame"):
+            assert env.render() is None  # no render mode: no frame, and a warning, as Gymnasium's envs
     env = TennisSharedVecEnv(2, render_mode="rgb_array")
     env.reset()
     frame = env.render()
     assert frame.shape == (360, 600, 3) and frame.dtype == np.uint8
     assert env.metadata["render_fps"] == TennisSelfPlayEnv.metadata["render_fps"] == 10  # videos at 10 fps
+    images = env.get_images()  # SB3's VecEnv contract: one per row, here its court's frame
+    assert len(images) == env.num_envs == 4 and images[0] is images[1] and images[2] is images[3]
+    assert np.array_equal(images[0], frame) and not np.array_equal(images[0], images[2])
+
+
+def test_an_env_method_of_the_shared_view_runs_once_for_all_rows():
+    env = TennisSharedVecEnv(2)
+    env.seed(3)
+    once = env.reset()
+    env.seed(3)
+    results = env.env_method("reset")  # one reset of the courts, not one per row
+    assert len(results) == 4 and all(np.array_equal(r, once) for r in results)

@@ -7,7 +7,14 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from sb3_tennis.core import DONE, MAX_CYCLES, OBSERVE_BALL_VELOCITY, RENDER_FPS, TennisCourts
+from sb3_tennis.core import (
+    DONE,
+    MAX_CYCLES,
+    OBSERVE_BALL_VELOCITY,
+    RENDER_FPS,
+    TennisCourts,
+    warn_no_render_mode,
+)
 from sb3_tennis.wrappers.common import check_obs_mode, episode_info
 
 
@@ -56,6 +63,7 @@ class CourtEnv(gym.Env):
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
+            warn_no_render_mode(self)
             return None
         from sb3_tennis.render import CourtRenderer
 

@@ -10,7 +10,14 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
-from sb3_tennis.core import MAX_CYCLES, N_COURTS, OBSERVE_BALL_VELOCITY, RENDER_FPS, TennisCourts
+from sb3_tennis.core import (
+    MAX_CYCLES,
+    N_COURTS,
+    OBSERVE_BALL_VELOCITY,
+    RENDER_FPS,
+    TennisCourts,
+    warn_no_render_mode,
+)
 from sb3_tennis.wrappers.common import agent_observations, check_obs_mode, episode_info, obs_size
 
 
@@ -79,8 +86,8 @@ class TennisSharedVecEnv(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise RuntimeError("step_wait() called without step_async()")
-        obs, rewards, terminated, truncated = self.courts.step(self._actions)
-        self._actions = None
+        actions, self._actions = self._actions, None  # used once, also when the courts refuse them
+        obs, rewards, terminated, truncated = self.courts.step(actions)
         done = terminated | truncated
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if done.any():
@@ -101,18 +108,21 @@ class TennisSharedVecEnv(VecEnv):
         from sb3_tennis.render import CourtRenderer
 
         self._renderer = self._renderer or CourtRenderer()
-        return [self._renderer.draw(self.courts, i) for i in range(self.n_courts)]
+        frames = [self._renderer.draw(self.courts, i) for i in range(self.n_courts)]
+        return [frames[row // 2] for row in range(self.num_envs)]  # one per row: its court's
 
     def render(self, mode: str | None = None) -> np.ndarray | None:
         """The first court, as an RGB frame; None without a render mode (as Gymnasium's envs)."""
         from sb3_tennis.render import CourtRenderer
 
         if self.render_mode is None:
+            warn_no_render_mode(self)
             return None
         self._renderer = self._renderer or CourtRenderer()
         return self._renderer.draw(self.courts, 0)
 
-    # The VecEnv plumbing: there are no sub-envs, the attributes are this object's.
+    # The VecEnv plumbing: there are no sub-envs, the attributes and methods are this object's, so
+    # a method runs once and its result stands for every row asked for.
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         return [getattr(self, attr_name) for _ in self._get_indices(indices)]
 
@@ -120,8 +130,8 @@ class TennisSharedVecEnv(VecEnv):
         setattr(self, attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs):
-        method = getattr(self, method_name)
-        return [method(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
+        result = getattr(self, method_name)(*method_args, **method_kwargs)
+        return [result for _ in self._get_indices(indices)]
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]
