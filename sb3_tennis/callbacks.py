@@ -199,10 +199,11 @@ class ActionNoiseCallback(BaseCallback):
       SB3's default ``dt=0.01`` drifts so slowly that the rackets barely explore).
     - ``normal``: Gaussian noise, independent at each step.
 
-    Each row of a vectorised env has its own process, reset when its episode ends. Each
-    ``learn()`` installs fresh processes (at 0): a resumed run's, and each phase's on the
-    independent view (whose learners train in phases of ``learn()`` calls). ``sigma`` decays
-    linearly to ``final_sigma`` over ``decay_steps`` of the model's timesteps (no decay if None).
+    Each row of a vectorised env has its own process, reset when its episode ends. The processes
+    go on over the model's later ``learn()`` calls with this callback (the phases of the independent
+    view, whose learners train in phases of ``learn()`` calls), as SB3 keeps a model's own
+    ``action_noise``; a resumed run's start afresh, at 0. ``sigma`` decays linearly to
+    ``final_sigma`` over ``decay_steps`` of the model's timesteps (no decay if None).
     """
 
     NOISE_TYPES = ("course-ou", "ornstein-uhlenbeck", "normal")
@@ -236,6 +237,7 @@ class ActionNoiseCallback(BaseCallback):
             check_arguments(name, final_sigma=(final_sigma, NONNEGATIVE), decay_steps=(decay_steps, COUNT))
         self.noise_type, self.sigma, self.theta, self.dt = noise_type, sigma, theta, dt
         self.final_sigma, self.decay_steps = final_sigma, None if decay_steps is None else int(decay_steps)
+        self._installed: ActionNoise | None = None  # the processes it gave its model
 
     def make_noise(self, n_actions: int) -> ActionNoise:
         from sb3_tennis.config import make_action_noise
@@ -246,10 +248,10 @@ class ActionNoiseCallback(BaseCallback):
         return make_action_noise(self.noise_type, self.sigma, n_actions, **ou)
 
     def _on_training_start(self) -> None:
-        n_actions = self.model.action_space.shape[0]
-        n_envs = self.training_env.num_envs
-        noise = self.make_noise(n_actions)
-        self.model.action_noise = VectorizedActionNoise(noise, n_envs) if n_envs > 1 else noise
+        if self._installed is None or self.model.action_noise is not self._installed:
+            noise, n_envs = self.make_noise(self.model.action_space.shape[0]), self.training_env.num_envs
+            self._installed = VectorizedActionNoise(noise, n_envs) if n_envs > 1 else noise
+            self.model.action_noise = self._installed
         self._set_sigma(self.current_sigma())
 
     def current_sigma(self) -> float:

@@ -161,6 +161,22 @@ def test_action_noise_callback_installs_course_noise_and_decays_it():
         ActionNoiseCallback(noise_type="pink")
 
 
+def test_the_noise_goes_on_over_a_models_later_learn_calls():
+    """As SB3 keeps a model's own action_noise: the independent view's phases are learn() calls."""
+    env = make_view("shared")
+    model = DDPG("MlpPolicy", env, **TINY)
+    cb = ActionNoiseCallback(sigma=0.4, theta=0.15, dt=1.0)
+    model.learn(30, callback=cb)
+    noise = model.action_noise
+    state = [n.noise_prev.copy() for n in noise.noises]
+    assert any(np.any(s != 0) for s in state)  # mid-episode: the processes have moved off 0
+    model.learn(30, callback=cb, reset_num_timesteps=False)
+    assert model.action_noise is noise  # the same processes, not fresh ones at 0
+    other = DDPG("MlpPolicy", make_view("shared"), **TINY)
+    other.learn(10, callback=cb)  # the callback on another model: processes of its own
+    assert other.action_noise is not noise and model.action_noise is noise
+
+
 def test_parse_expression_is_safe():
     assert parse_expression("dict(net_arch=[256, 128], activation_fn=nn.Tanh)") == {
         "net_arch": [256, 128],
