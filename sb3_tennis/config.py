@@ -114,7 +114,7 @@ def _installed_places(top: str) -> list[Path]:
         sys.path[:] = saved
 
 
-def _distrust(module: str) -> str | None:
+def distrust(module: str) -> str | None:
     """Why ``module`` may not be imported by a config (None: it lies in a trusted package), looked up
     without importing anything: a trusted name counts only where it is imported already or is the
     installed package (not a same-named folder beside the command), ``benchmarks`` only where it is
@@ -136,7 +136,7 @@ def import_by_name(name: str) -> Any:
     """``"package.module.Name"`` -> the object (how rl_zoo3 names wrappers and callbacks). Only a
     module of :data:`TRUSTED_PACKAGES` is imported: importing any other would run its code."""
     module, _, attr = name.rpartition(".")
-    reason = _distrust(module)
+    reason = distrust(module)
     if reason is not None:
         raise ValueError(
             f"{name!r} {reason}; pass a class of your own in Python (model.learn(callback=...)), "

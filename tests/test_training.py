@@ -119,6 +119,62 @@ def test_opponent_with_other_spaces_is_refused(tmp_path):
         FrozenPolicy.load(tmp_path / "broken.zip")
 
 
+class Touch:
+    """A pickle that runs code when it is read: it creates the file ``path``."""
+
+    def __init__(self, path):
+        self.path = str(path)
+
+    def __reduce__(self):
+        import os
+
+        return (os.system, (f"touch {self.path}",))
+
+
+def with_item(model_zip, out, key, obj):
+    """A copy of the SB3 model file ``model_zip`` whose pickled item ``key`` is ``obj``."""
+    import base64
+    import zipfile
+
+    import cloudpickle
+
+    with zipfile.ZipFile(model_zip) as src, zipfile.ZipFile(out, "w") as dst:
+        for info in src.infolist():
+            content = src.read(info)
+            if info.filename == "data":
+                data = json.loads(content)
+                raw = obj if isinstance(obj, bytes) else cloudpickle.dumps(obj)
+                data[key] = {":type:": "x", ":serialized:": base64.b64encode(raw).decode()}
+                content = json.dumps(data).encode()
+            dst.writestr(info, content)
+    return out
+
+
+def test_a_policy_file_is_read_without_running_code_from_it(tmp_path):
+    from sb3_tennis.evaluate import main as evaluate_main
+
+    model = TD3("MlpPolicy", make_view("selfplay"), seed=0, **TINY)
+    model.save(tmp_path / "model.zip")
+    obs = np.zeros((3, 24), np.float32)
+    for key in ("policy_class", "observation_space", "policy_kwargs"):  # what a policy is built from
+        bad = with_item(tmp_path / "model.zip", tmp_path / f"{key}.zip", key, Touch(tmp_path / "pwned"))
+        with pytest.raises(ValueError, match=f"{key}: posix.system is not a class of a policy or its spaces"):
+            FrozenPolicy.load(bad)
+        with pytest.raises(SystemExit, match="posix.system is not a class"):
+            evaluate_main([str(bad), "--episodes", "1"])
+        assert not (tmp_path / "pwned").exists()
+    global_pwn = b"cpwn.policies\nPolicy\n."  # a pickle of one global, the class pwn.policies.Policy
+    unimported = with_item(tmp_path / "model.zip", tmp_path / "u.zip", "policy_class", global_pwn)
+    with pytest.raises(ValueError, match=r"pwn.policies.Policy: its module is not in a package .*imported"):
+        FrozenPolicy.load(unimported)  # refused before its module is imported
+    assert "pwn" not in sys.modules
+    # the items a policy does not need (schedules, buffer classes) are left unread
+    ignored = with_item(tmp_path / "model.zip", tmp_path / "lr.zip", "lr_schedule", Touch(tmp_path / "pwned"))
+    policy = FrozenPolicy.load(ignored)
+    assert not (tmp_path / "pwned").exists()
+    assert np.array_equal(policy(obs), FrozenPolicy.from_model(model)(obs))
+
+
 def drive_callback(callback, model, infos_per_step):
     callback.init_callback(model)
     callback.on_training_start({}, {})
@@ -429,14 +485,14 @@ def test_the_projects_benchmarks_are_trusted_and_another_benchmarks_package_is_n
 
 
 def test_a_folder_named_like_a_trusted_package_in_the_working_folder_is_not_imported(tmp_path, monkeypatch):
-    from sb3_tennis.config import _distrust, import_class
+    from sb3_tennis.config import distrust, import_class
 
     (tmp_path / "rl_zoo3").mkdir()
     (tmp_path / "rl_zoo3" / "__init__.py").write_text(f"open({str(tmp_path / 'pwned')!r}, 'w').close()\n")
     for name in [m for m in sys.modules if m.partition(".")[0] == "rl_zoo3"]:
         monkeypatch.delitem(sys.modules, name)
     monkeypatch.chdir(tmp_path)
-    assert _distrust("rl_zoo3.callbacks") is None  # the installed one, while the folder is not on the path
+    assert distrust("rl_zoo3.callbacks") is None  # the installed one, while the folder is not on the path
     monkeypatch.syspath_prepend(str(tmp_path))  # what python -m does with the working folder
     with pytest.raises(ValueError, match=f"'rl_zoo3.callbacks.X' would import 'rl_zoo3' from {tmp_path}"):
         import_class("rl_zoo3.callbacks.X", "callback")
