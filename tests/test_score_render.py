@@ -76,7 +76,8 @@ def test_rgb_frame_shows_the_ball_where_the_state_says():
 
 
 def test_render_modes():
-    assert TennisParallelEnv().render() is None
+    with pytest.warns(UserWarning, match="without a render_mode"):
+        assert TennisParallelEnv().render() is None
     with pytest.raises(ValueError, match="'rgb'"):
         TennisParallelEnv(render_mode="rgb")
 

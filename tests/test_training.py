@@ -442,7 +442,7 @@ def test_configs_name_classes_of_the_right_kind_only(tmp_path, monkeypatch, key,
 def test_an_env_wrapper_with_bad_arguments_is_named_before_anything_is_written(tmp_path):
     wrapper = [{"gymnasium.wrappers.TimeLimit": {"max_steps": 50}}]  # its argument: max_episode_steps
     config = tiny_config(tmp_path, env_wrapper=wrapper)
-    message = r"error: env_wrapper TimeLimit with \{'max_steps': 50\}: .*unexpected keyword .*'max_steps'"
+    message = r"error: env_wrapper \w*TimeLimit with \{'max_steps': 50\}: .*unexpected keyword .*'max_steps'"
     with pytest.raises(SystemExit, match=message):
         train_main(["--view", "joint", "--config", config, "--out", str(tmp_path / "run")])
     assert not (tmp_path / "run").exists()

@@ -13,7 +13,7 @@
 # joint action at its second layer; one court, Adam 2e-4, batch 128, buffer 1e5, tau 5e-3, the
 # course's noise (uniform increments) with sigma 0.1, theta 0.15, 200 gradient steps per episode.
 # Measured by benchmarks/compare_setups.py (docs/benchmark.md).
-# Tuned by study joint-maddpg-entry (docs/tuning.md: 2 complete trials, seeds 100-101): its best
+# Tuned by study joint-maddpg-entry (docs/tuning.md: 4 complete trials, seeds 100-101): its best
 # trial is this entry itself (trial 0, a value of 63,541 mean court steps to solve).
 sb3_tennis/TennisJoint-v0:
   n_timesteps: !!float 2e6

@@ -1,0 +1,24 @@
+# tune.py trial 2. Train: python -m sb3_tennis.train --view joint --algo maddpg --obs local --config docs/tuning/joint-maddpg-entry/trials/2.yml
+sb3_tennis/TennisJoint-v0:
+  n_timesteps: 2000000
+  policy: MlpPolicy
+  n_envs: 1
+  learning_rate: 5.2738772574966196e-05
+  buffer_size: 100000
+  batch_size: 64
+  tau: 0.024303966315811838
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 4
+  learning_starts: 64
+  share_actor: true
+  policy_kwargs: dict(net_arch=[128, 128], course=True, norm='layer')
+  callback:
+  - sb3_tennis.callbacks.ActionNoiseCallback:
+      noise_type: course-ou
+      sigma: 0.04458900697705416
+      theta: 0.15
+  - sb3_tennis.callbacks.UpdatesPerEpisodeCallback:
+      updates: 100
+      max_per_step: 32
+  n_steps: 3
