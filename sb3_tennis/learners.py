@@ -234,5 +234,8 @@ class IndependentLearners:
     ) -> IndependentLearners:
         """The learners :meth:`save` wrote at ``path`` (a folder or a ``.zip`` name), on ``envs``
         (one per learner); ``kwargs`` as for the constructor."""
-        models = [algo_class.load(file, env=env, device="cpu") for file, env in zip(cls.paths(path), envs)]
+        from sb3_tennis.safeload import load_model
+
+        files = cls.paths(path)
+        models = [load_model(algo_class, file, env=env, device="cpu") for file, env in zip(files, envs)]
         return cls(models, **kwargs)

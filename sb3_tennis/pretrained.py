@@ -80,12 +80,13 @@ def read_info(file: str | Path) -> dict[str, Any]:
 def load(name: str, env: Any = None, device: str = "cpu") -> Any:
     """The SB3 model of the policy ``name`` (DDPG, TD3 or MADDPG, as it was trained); with ``env``
     (a view with the policy's spaces) it can train on, as SB3's ``load(path, env)`` gives it."""
+    from sb3_tennis.safeload import load_model
     from sb3_tennis.train import algorithms
 
     algo, known = info(name).get("algo"), algorithms()
     if algo not in known:
         raise ValueError(f"pretrained policy {name!r} records algo {algo!r}; expected one of {list(known)}")
-    return known[algo].load(path(name), env=env, device=device)
+    return load_model(known[algo], path(name), env=env, device=device)
 
 
 def resolve(spec: Any) -> Any:
@@ -106,6 +107,7 @@ def export(run: str | Path, name: str, to: str | Path | None = None, force: bool
     from sb3_tennis.evaluate import EPISODES, SEED, evaluate, load_court_policy, run_court
     from sb3_tennis.plot import read_scores
     from sb3_tennis.run import Run
+    from sb3_tennis.safeload import load_model
     from sb3_tennis.score import ScoreTracker
     from sb3_tennis.train import algorithms
 
@@ -130,7 +132,7 @@ def export(run: str | Path, name: str, to: str | Path | None = None, force: bool
     if target.exists() and not force:
         raise ValueError(f"{str(target)!r} exists; pass force=True (--force) to replace it")
 
-    model = algorithms()[setup["algo"]].load(model_file, device="cpu")
+    model = load_model(algorithms()[setup["algo"]], model_file, device="cpu")
     clear_optimizers(model)
     tracker = ScoreTracker()
     if (run / "scores.csv").is_file():

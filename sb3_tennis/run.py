@@ -360,7 +360,9 @@ class Run:
 
     def load_checkpoint(self, algo_class: type, envs: Sequence[Any]) -> tuple[list[Any], dict[str, Any]]:
         """The checkpointed models (replay buffers included) on ``envs``, and the manifest. Refuses a
-        checkpoint whose files do not match it."""
+        checkpoint whose files do not match it. Nothing in the files runs (:mod:`sb3_tennis.safeload`)."""
+        from sb3_tennis.safeload import load_model, load_replay_buffer
+
         state = self.checkpoint_state(verify=True)
         if state is None:
             raise CheckpointError(f"run {str(self.dir)!r} has no checkpoint yet ({self.state_json})")
@@ -368,7 +370,7 @@ class Run:
         for name, env, timesteps in zip(self.names, envs, state["timesteps"]):
             path = self.model_file(folder, name)
             try:
-                model = algo_class.load(path, env=env, device="cpu", tensorboard_log=str(self.tb))
+                model = load_model(algo_class, path, env=env, device="cpu", tensorboard_log=str(self.tb))
             except Exception as e:
                 raise CheckpointError(f"cannot load the model {path}: {type(e).__name__}: {e}") from e
             if int(model.num_timesteps) != int(timesteps):
@@ -378,7 +380,7 @@ class Run:
                 )
             buffer = self.buffer_file(folder, name)
             try:
-                model.load_replay_buffer(buffer)
+                load_replay_buffer(model, buffer)
             except Exception as e:
                 raise CheckpointError(
                     f"cannot load the replay buffer {buffer}: {type(e).__name__}: {e}"

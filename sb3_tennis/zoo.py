@@ -29,6 +29,10 @@ adds, for the duration of the command:
   that names it and the accepted ones, and ``policy_kwargs`` strings are parsed by
   :func:`sb3_tennis.config.parse_expression`, so rl_zoo3's ``eval`` never runs on a config file.
   (``-params`` values on the command line are still evaluated by rl_zoo3's argument parser.)
+- **files read without running code**: rl_zoo3 reads a run's ``config.yml`` and ``args.yml`` with
+  ``yaml.UnsafeLoader`` and its model with SB3's ``load`` (pickles); here the YAML files are read by
+  :class:`ZooYamlLoader` (safe YAML and rl_zoo3's ``OrderedDict``) and the model, replay buffer and
+  VecNormalize files by :mod:`sb3_tennis.safeload`, so a run folder of someone else's can be enjoyed.
 - ``--conf-file`` defaults to the project's ``zoo_configs/<algo>.yml`` for the Tennis env ids; an
   algorithm without one there (``--algo sac``) needs ``--conf-file``, rather than training on
   rl_zoo3's own defaults for that algorithm.
@@ -51,6 +55,7 @@ import os
 import runpy
 import sys
 import tempfile
+from collections import OrderedDict
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -67,6 +72,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 from sb3_tennis import views
 from sb3_tennis.config import Hyperparams, packaged, parse_expression, read_entry, resolve
 from sb3_tennis.core import N_COURTS, check_courts
+from sb3_tennis.safeload import sb3_reads_safely
 from sb3_tennis.train import ENV_IDS, algorithms, check_train_freq, make_env, zoo_config_path
 
 SHARED_ID, INDEPENDENT_ID, JOINT_ID = ENV_IDS["shared"], ENV_IDS["independent"], ENV_IDS["joint"]
@@ -76,17 +82,37 @@ COMMANDS = ("train", "enjoy", "record_video")
 SCHEDULE_KEYS = ("learning_rate",)  # the keys rl_zoo3 turns into schedules for DDPG/TD3-like algorithms
 
 
+class ZooYamlLoader(yaml.SafeLoader):
+    """rl_zoo3's ``config.yml`` and ``args.yml`` as ``yaml.safe_load`` reads YAML, plus the one Python
+    tag rl_zoo3 writes into them (``!!python/object/apply:collections.OrderedDict``). rl_zoo3 reads
+    them with ``yaml.UnsafeLoader``, which runs any Python a tag names; here another tag is refused."""
+
+
+def _ordered_dict(loader: yaml.SafeLoader, node: yaml.Node) -> dict[Any, Any]:
+    if not isinstance(node, yaml.SequenceNode) or len(node.value) != 1:
+        raise yaml.constructor.ConstructorError(
+            None, None, "expected an OrderedDict of one list of pairs", node.start_mark
+        )
+    return OrderedDict(loader.construct_sequence(node, deep=True)[0])
+
+
+ZooYamlLoader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict", _ordered_dict)
+
+
 @contextlib.contextmanager
 def registered() -> Iterator[list[str]]:
     """Inside: the project's algorithms in rl_zoo3's ``ALGOS``, and rl_zoo3 building the shared view
     (``rl_zoo3.train.ExperimentManager`` is :class:`TennisExperimentManager`, ``create_test_env`` is
-    :func:`create_test_env`). Everything is put back on exit. Yields the algorithms added."""
+    :func:`create_test_env`), a run's YAML files read by :class:`ZooYamlLoader` and its model, replay
+    buffer and VecNormalize files by :func:`sb3_tennis.safeload.sb3_reads_safely`. Everything is put
+    back on exit. Yields the algorithms added."""
     algos = rl_zoo3.utils.ALGOS  # the one dict that rl_zoo3's train, enjoy and record_video read
     added = [name for name in algorithms() if name not in algos]
     patches = [
         (rl_zoo3.train, "ExperimentManager", TennisExperimentManager),
         (rl_zoo3.enjoy, "create_test_env", create_test_env),
         (rl_zoo3.utils, "create_test_env", create_test_env),  # record_video imports it from here
+        (yaml, "UnsafeLoader", ZooYamlLoader),  # how rl_zoo3 reads a run's config.yml and args.yml
     ]
     saved = [(module, name, getattr(module, name)) for module, name, _ in patches]
     try:
@@ -94,7 +120,8 @@ def registered() -> Iterator[list[str]]:
             algos[name] = algorithms()[name]
         for module, name, value in patches:
             setattr(module, name, value)
-        yield added
+        with sb3_reads_safely():
+            yield added
     finally:
         for module, name, value in saved:
             setattr(module, name, value)
@@ -324,7 +351,7 @@ def main(argv: list[str] | None = None) -> None:
                 rl_zoo3.enjoy.enjoy()
             else:
                 runpy.run_module("rl_zoo3.record_video", run_name="__main__", alter_sys=False)
-    except ValueError as e:
+    except (ValueError, yaml.YAMLError) as e:  # a bad entry; a run's file that would run code
         sys.exit(f"error: {e}")
     finally:
         sys.argv = saved_argv

@@ -1,4 +1,7 @@
+import base64
+import json
 import os
+import zipfile
 
 import numpy as np
 import pytest
@@ -89,3 +92,31 @@ class FailBeforeTraining(BaseCallback):
 
     def _on_step(self) -> bool:
         return True
+
+
+class Touch:
+    """A pickle that runs code when it is read: it creates the file ``path``."""
+
+    def __init__(self, path):
+        self.path = str(path)
+
+    def __reduce__(self):
+        import os
+
+        return (os.system, (f"touch {self.path}",))
+
+
+def with_item(model_zip, out, key, obj):
+    """A copy of the SB3 model file ``model_zip`` whose pickled item ``key`` is ``obj``."""
+    import cloudpickle
+
+    with zipfile.ZipFile(model_zip) as src, zipfile.ZipFile(out, "w") as dst:
+        for info in src.infolist():
+            content = src.read(info)
+            if info.filename == "data":
+                data = json.loads(content)
+                raw = obj if isinstance(obj, bytes) else cloudpickle.dumps(obj)
+                data[key] = {":type:": "x", ":serialized:": base64.b64encode(raw).decode()}
+                content = json.dumps(data).encode()
+            dst.writestr(info, content)
+    return out

@@ -17,6 +17,7 @@ from stable_baselines3.td3.policies import TD3Policy
 from sb3_tennis import MADDPG, evaluate, pretrained, video
 from sb3_tennis.evaluate import EPISODES, SEED, dict_policy, load_court_policy
 from sb3_tennis.wrappers import FrozenPolicy, TennisSelfPlayEnv
+from tests.conftest import Touch, with_item
 
 UNKNOWN = r"unknown pretrained policy 'nope'; known: \['md', 'sp'\]"
 
@@ -126,6 +127,21 @@ def test_a_model_with_its_own_policy_class_exports_and_loads(tiny_runs, tmp_path
     assert np.array_equal(load_court_policy("pretrained:own")(obs), load_court_policy(run)(obs))
 
 
+@pytest.mark.parametrize("name", ["sp", "md"])
+def test_a_pretrained_file_that_would_run_code_is_refused_unrun(package, tmp_path, monkeypatch, name):
+    (tmp_path / "pkg").mkdir()
+    with_item(
+        package / f"{name}.zip",
+        tmp_path / "pkg" / f"{name}.zip",
+        "observation_space",
+        Touch(tmp_path / "pwned"),
+    )
+    monkeypatch.setenv(pretrained.DIR_ENV, str(tmp_path / "pkg"))
+    with pytest.raises(ValueError, match="observation_space: posix.system is not a class a model is made of"):
+        pretrained.load(name)
+    assert not (tmp_path / "pwned").exists()
+
+
 def test_unknown_names_are_refused_with_the_known_ones(package, tmp_path):
     for call in (
         lambda: pretrained.load("nope"),
@@ -191,6 +207,7 @@ def test_a_policy_of_an_unknown_algorithm_is_refused_by_name(tiny_runs, tmp_path
 def test_shipped_policy_still_plays(name):
     info = pretrained.info(name)
     assert {"view", "algo", "obs", "seed", "entry", "solved_at"} <= info.keys()
+    assert type(pretrained.load(name)).__name__.lower() == info["algo"]  # read by sb3_tennis.safeload
     scores = evaluate.evaluate(load_court_policy(f"{pretrained.PREFIX}{name}"), EPISODES, SEED)
     assert np.mean(scores) >= 0.5, f"{name}: mean score {np.mean(scores):.3f} over {EPISODES} episodes"
 

@@ -6,6 +6,7 @@ import io
 import json
 import multiprocessing
 import os
+import pickle
 import shutil
 import signal
 import subprocess
@@ -21,7 +22,7 @@ import sb3_tennis.run as run_module
 import sb3_tennis.train as train_module
 from sb3_tennis.run import STATE_KEYS, CheckpointError, Run, cpu_of, machine
 from sb3_tennis.train import RESUME_TAKES, Interrupted, Setup, main, stop_signals, train
-from tests.conftest import FailBeforeTraining
+from tests.conftest import FailBeforeTraining, Touch, with_item
 
 TINY = {
     "learning_starts": 50,
@@ -251,6 +252,29 @@ def test_a_damaged_checkpoint_is_refused_naming_the_file(run_copy, what, message
     assert files_of(run_copy) == before  # scores.csv and run.yml untouched
     with pytest.raises(SystemExit, match=f"error: .*{message}"):
         main(["--resume", str(run_copy), "--no-progress-bar"])
+
+
+@pytest.mark.parametrize("what", ["model", "buffer"])
+def test_a_checkpoint_whose_files_would_run_code_is_refused_unrun(run_copy, tmp_path, what):
+    """Even with its manifest made to match (a run folder of someone else's)."""
+    run = Run(run_copy)
+    state = run.checkpoint_state()
+    gen = run.generation(state)
+    pwned = tmp_path / "pwned"
+    if what == "model":
+        target = Run.model_file(gen, "")
+        with_item(target, tmp_path / "bad.zip", "action_noise", Touch(pwned))
+        shutil.move(tmp_path / "bad.zip", target)
+        message = r"cannot load the model .*model.zip: ValueError: action_noise: posix.system is not a class"
+    else:
+        target = Run.buffer_file(gen, "")
+        target.write_bytes(pickle.dumps(Touch(pwned)))
+        message = r"cannot load the replay buffer .*replay_buffer.pkl: ValueError: .*posix.system is not"
+    state["files"][f"{gen.name}/{target.name}"] = run_module.digest(target)
+    run.state_json.write_text(json.dumps(state))
+    with pytest.raises(CheckpointError, match=message):
+        resume(run_copy, BUDGET + 50)
+    assert not pwned.exists()
 
 
 def test_resume_never_cuts_scores_below_what_the_checkpoint_recorded(run_copy):

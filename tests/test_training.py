@@ -1,6 +1,8 @@
 """SB3's DDPG and TD3 on every view; callbacks; the training command and its configs."""
 
+import io
 import json
+import pickle
 import shutil
 import sys
 import zipfile
@@ -19,6 +21,7 @@ from sb3_tennis.run import machine
 from sb3_tennis.train import ENV_IDS, Setup, algorithms, train, zoo_config_path
 from sb3_tennis.train import main as train_main
 from sb3_tennis.wrappers import FrozenPolicy, SelfPlayCallback, TennisSelfPlayEnv, TennisSharedVecEnv
+from tests.conftest import Touch, with_item
 
 TINY = dict(learning_starts=50, batch_size=32, buffer_size=2000, policy_kwargs=dict(net_arch=[16]))
 
@@ -119,37 +122,6 @@ def test_opponent_with_other_spaces_is_refused(tmp_path):
         FrozenPolicy.load(tmp_path / "broken.zip")
 
 
-class Touch:
-    """A pickle that runs code when it is read: it creates the file ``path``."""
-
-    def __init__(self, path):
-        self.path = str(path)
-
-    def __reduce__(self):
-        import os
-
-        return (os.system, (f"touch {self.path}",))
-
-
-def with_item(model_zip, out, key, obj):
-    """A copy of the SB3 model file ``model_zip`` whose pickled item ``key`` is ``obj``."""
-    import base64
-    import zipfile
-
-    import cloudpickle
-
-    with zipfile.ZipFile(model_zip) as src, zipfile.ZipFile(out, "w") as dst:
-        for info in src.infolist():
-            content = src.read(info)
-            if info.filename == "data":
-                data = json.loads(content)
-                raw = obj if isinstance(obj, bytes) else cloudpickle.dumps(obj)
-                data[key] = {":type:": "x", ":serialized:": base64.b64encode(raw).decode()}
-                content = json.dumps(data).encode()
-            dst.writestr(info, content)
-    return out
-
-
 def test_a_policy_file_is_read_without_running_code_from_it(tmp_path):
     from sb3_tennis.evaluate import main as evaluate_main
 
@@ -158,7 +130,7 @@ def test_a_policy_file_is_read_without_running_code_from_it(tmp_path):
     obs = np.zeros((3, 24), np.float32)
     for key in ("policy_class", "observation_space", "policy_kwargs"):  # what a policy is built from
         bad = with_item(tmp_path / "model.zip", tmp_path / f"{key}.zip", key, Touch(tmp_path / "pwned"))
-        with pytest.raises(ValueError, match=f"{key}: posix.system is not a class of a policy or its spaces"):
+        with pytest.raises(ValueError, match=f"{key}: posix.system is not a class a model is made of"):
             FrozenPolicy.load(bad)
         with pytest.raises(SystemExit, match="posix.system is not a class"):
             evaluate_main([str(bad), "--episodes", "1"])
@@ -173,6 +145,76 @@ def test_a_policy_file_is_read_without_running_code_from_it(tmp_path):
     policy = FrozenPolicy.load(ignored)
     assert not (tmp_path / "pwned").exists()
     assert np.array_equal(policy(obs), FrozenPolicy.from_model(model)(obs))
+
+
+class TensorBytes:
+    """A pickle as torch pickles a tensor's storage: ``torch.storage._load_from_bytes(b)``, which
+    torch reads with ``weights_only=False``; here ``b`` holds a :class:`Touch`."""
+
+    def __init__(self, path):
+        self.raw = io.BytesIO()
+        th.save(Touch(path), self.raw)
+
+    def __reduce__(self):
+        import torch.storage
+
+        return (torch.storage._load_from_bytes, (self.raw.getvalue(),))
+
+
+def test_a_model_and_its_replay_buffer_load_without_running_code_from_them(tmp_path):
+    from stable_baselines3.common.noise import NormalActionNoise
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_tennis.safeload import load_model, load_replay_buffer, sb3_reads_safely
+
+    noise = NormalActionNoise(np.zeros(2), np.full(2, 0.1))
+    model = DDPG("MlpPolicy", make_view("selfplay"), seed=0, action_noise=noise, **TINY)
+    model.learn(80)
+    model.save(tmp_path / "model.zip")
+    model.save_replay_buffer(tmp_path / "buffer.pkl")
+    loaded = load_model(DDPG, tmp_path / "model.zip", device="cpu")
+    load_replay_buffer(loaded, tmp_path / "buffer.pkl")
+    obs = np.random.default_rng(0).normal(size=(3, 24)).astype(np.float32)
+    act = loaded.predict(obs, deterministic=True)[0]
+    assert np.array_equal(act, model.predict(obs, deterministic=True)[0])
+    assert loaded.num_timesteps == model.num_timesteps == 80
+    assert repr(loaded.action_noise) == repr(model.action_noise)  # SB3's VectorizedActionNoise of two
+    assert loaded.train_freq == model.train_freq
+    assert np.array_equal(loaded.replay_buffer.observations, model.replay_buffer.observations)
+    assert loaded.replay_buffer.pos == model.replay_buffer.pos
+    pwned = tmp_path / "pwned"
+    for key in ("action_noise", "_last_obs", "train_freq", "replay_buffer_class", "policy_class"):
+        bad = with_item(tmp_path / "model.zip", tmp_path / f"{key}.zip", key, Touch(pwned))
+        with pytest.raises(ValueError, match=f"{key}: posix.system is not a class a model is made of"):
+            load_model(DDPG, bad, device="cpu")
+        assert not pwned.exists()
+    tensor = with_item(tmp_path / "model.zip", tmp_path / "t.zip", "_last_obs", TensorBytes(pwned))
+    with pytest.raises(ValueError, match="_last_obs: Weights only load failed"):
+        load_model(DDPG, tensor, device="cpu")
+    (tmp_path / "touch.pkl").write_bytes(pickle.dumps(Touch(pwned)))
+    with pytest.raises(ValueError, match=r"replay buffer .*touch.pkl.*: posix.system is not a class"):
+        load_replay_buffer(loaded, tmp_path / "touch.pkl")
+    (tmp_path / "dict.pkl").write_bytes(pickle.dumps({"observations": []}))
+    with pytest.raises(ValueError, match="holds a dict, not a replay buffer"):
+        load_replay_buffer(loaded, tmp_path / "dict.pkl")
+    assert loaded.replay_buffer.pos == model.replay_buffer.pos  # kept as it was
+    # inside sb3_reads_safely (rl_zoo3's commands), SB3's own loads read files so too
+    VecNormalize(make_view("selfplay")).save(tmp_path / "vecnormalize.pkl")
+    with sb3_reads_safely():
+        with pytest.raises(ValueError, match="action_noise: posix.system is not a class"):
+            DDPG.load(tmp_path / "action_noise.zip", device="cpu")
+        with pytest.raises(ValueError, match=r"replay buffer .*touch.pkl.*: posix.system is not a class"):
+            loaded.load_replay_buffer(tmp_path / "touch.pkl")
+        with pytest.raises(ValueError, match=r"VecNormalize statistics .*touch.pkl.*: posix.system is not"):
+            VecNormalize.load(tmp_path / "touch.pkl", make_view("selfplay"))
+        stats = VecNormalize.load(tmp_path / "vecnormalize.pkl", make_view("selfplay"))
+        assert isinstance(stats, VecNormalize) and stats.obs_rms.mean.shape == (24,)
+        assert isinstance(
+            DDPG.load(tmp_path / "model.zip", device="cpu").action_noise, type(model.action_noise)
+        )
+    assert not pwned.exists()
+    DDPG.load(tmp_path / "action_noise.zip", device="cpu")  # outside, SB3's own load runs it: a live file
+    assert pwned.exists()
 
 
 def drive_callback(callback, model, infos_per_step):

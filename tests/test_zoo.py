@@ -22,6 +22,7 @@ from sb3_tennis import zoo
 from sb3_tennis.config import parse_expression
 from sb3_tennis.train import ENV_IDS, Setup, algorithms, train, zoo_config_path
 from tests import zoo_reading
+from tests.conftest import Touch, with_item
 
 ZOO_DIR = zoo_config_path("ddpg").parent
 BUILTIN_ALGOS = set(rl_zoo3.utils.ALGOS)  # rl_zoo3's own, before any registration
@@ -314,8 +315,10 @@ def test_registration_is_scoped_and_the_non_gym_views_explain_themselves():
         assert set(algorithms()) <= set(rl_zoo3.utils.ALGOS)
         assert sorted(added) == sorted(set(algorithms()) - BUILTIN_ALGOS)
         assert rl_zoo3.train.ExperimentManager is zoo.TennisExperimentManager
+        assert yaml.UnsafeLoader is zoo.ZooYamlLoader
     assert set(rl_zoo3.utils.ALGOS) == BUILTIN_ALGOS
     assert rl_zoo3.train.ExperimentManager is ExperimentManager
+    assert yaml.UnsafeLoader is not zoo.ZooYamlLoader
     assert rl_zoo3.enjoy.create_test_env is rl_zoo3.utils.create_test_env is not zoo.create_test_env
 
 
@@ -355,6 +358,34 @@ def test_an_algorithm_without_a_project_config_needs_one_and_configs_run_no_code
     ):
         zoo.main([*base, "--algo", "td3", "--conf-file", str(pwn)])
     assert not (tmp_path / "pwned").exists() and not list(tmp_path.rglob("*.zip"))
+
+
+def test_enjoy_reads_a_run_folder_without_running_code_from_it(tmp_path):
+    env_id = ENV_IDS["joint"]
+    argv = ["--algo", "ddpg", "--env", env_id, "-n", "150", *PARAMS, "-f", str(tmp_path), *FAST]
+    zoo.main(["train", *argv, "--eval-freq", "-1"])
+    run, env_name = saved_run(tmp_path, "ddpg", env_id)
+    enjoy = ["enjoy", "--algo", "ddpg", "--env", env_id, "-f", str(tmp_path), "-n", "20", "--no-render"]
+    pwned = tmp_path / "pwned"
+    args_yml, model = run / env_name / "args.yml", run / f"{env_name}.zip"
+    good_args, good_model = args_yml.read_text(), model.read_bytes()
+    tag = f'!!python/object/apply:os.system ["touch {pwned}"]'
+    args_yml.write_text(good_args.replace("- - env_kwargs\n    - null", f"- - env_kwargs\n    - {tag}"))
+    assert tag in args_yml.read_text()
+    with pytest.raises(SystemExit, match="could not determine a constructor for the tag.*os.system"):
+        zoo.main(enjoy)
+    args_yml.write_text(good_args)
+    with_item(run / f"{env_name}.zip", tmp_path / "bad.zip", "action_noise", Touch(pwned))
+    model.write_bytes((tmp_path / "bad.zip").read_bytes())
+    with pytest.raises(
+        SystemExit, match="error: action_noise: posix.system is not a class a model is made of"
+    ):
+        zoo.main(enjoy)
+    assert not pwned.exists()
+    model.write_bytes(good_model)
+    with contextlib.redirect_stdout(io.StringIO()) as out:
+        zoo.main(enjoy)  # the run as it was trained plays
+    assert "Episode Reward:" in out.getvalue()
 
 
 @pytest.mark.parametrize(

@@ -8,13 +8,7 @@ torch nor SB3: it imports this module only when it is given an SB3 model or a sa
 
 from __future__ import annotations
 
-import base64
 import copy
-import io
-import json
-import pickle
-import sys
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -24,60 +18,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_tennis.callbacks import COUNT, check_arguments
 
-# An SB3 model file keeps what JSON cannot hold as pickles, and unpickling may call any function it
-# names. What a policy needs of them is read with only these globals (numpy's arrays and random
-# generators) and classes of the kinds below from the trusted packages; every other item is skipped.
-ARRAY_GLOBALS = (("multiarray", "_reconstruct"), ("multiarray", "scalar"), ("numeric", "_frombuffer"))
-PICKLE_GLOBALS = {
-    ("numpy", "dtype"),
-    ("numpy", "ndarray"),
-    *((f"numpy.{core}.{module}", name) for core in ("core", "_core") for module, name in ARRAY_GLOBALS),
-}
-RANDOM_MODULES = ("numpy.random._pickle", "numpy.random.bit_generator", "numpy.random._generator") + tuple(
-    f"numpy.random._{name}" for name in ("pcg64", "mt19937", "philox", "sfc64")
-)  # a space's random generator: numpy's generators and their states, nothing else
 POLICY_ITEMS = ("policy_class", "observation_space", "action_space", "policy_kwargs")
-
-
-class _PolicyUnpickler(pickle.Unpickler):
-    def find_class(self, module: str, name: str) -> Any:
-        import gymnasium as gym
-        from stable_baselines3.common.policies import BaseModel
-
-        from sb3_tennis.config import distrust
-
-        if (module, name) in PICKLE_GLOBALS or module in RANDOM_MODULES:
-            return super().find_class(module, name)
-        # a policy, its spaces, its layers and activations (policy_kwargs' activation_fn), from a
-        # trusted package or a module imported already (a policy class of the user's: nothing new runs)
-        if (reason := distrust(module)) is None or module in sys.modules or module.startswith("torch.nn."):
-            obj = super().find_class(module, name)
-            if isinstance(obj, type) and issubclass(obj, (BaseModel, gym.spaces.Space, th.nn.Module)):
-                return obj
-            raise pickle.UnpicklingError(f"{module}.{name} is not a class of a policy or its spaces")
-        raise pickle.UnpicklingError(
-            f"{module}.{name}: its module {reason}, and is not imported (a policy class of your own: "
-            "import its module first, in Python)"
-        )
-
-
-def policy_data(path: str | Path) -> dict[str, Any]:
-    """The pickled items of an SB3 model file, for ``load_from_zip_file``'s ``custom_objects``: a
-    policy's (:data:`POLICY_ITEMS`) read by a restricted unpickler, the others (schedules, buffer
-    classes, noise) left unread as None. Raises ValueError naming an item that names anything else."""
-    with zipfile.ZipFile(path) as z:
-        data = json.loads(z.read("data"))
-    objects: dict[str, Any] = {}
-    for key, item in data.items():
-        if isinstance(item, dict) and ":serialized:" in item:
-            objects[key] = None
-            if key in POLICY_ITEMS:
-                raw = base64.b64decode(item[":serialized:"])
-                try:
-                    objects[key] = _PolicyUnpickler(io.BytesIO(raw)).load()
-                except pickle.UnpicklingError as e:
-                    raise ValueError(f"{key}: {e}; refused, unread") from e
-    return objects
 
 
 class FrozenPolicy:
@@ -99,11 +40,15 @@ class FrozenPolicy:
     @classmethod
     def load(cls, path: str | Path) -> FrozenPolicy:
         """The policy of a model saved with SB3's ``save`` (any algorithm), read without running code
-        from the file (:func:`policy_data`): a model of someone else's is safe to play."""
+        from the file (:mod:`sb3_tennis.safeload`, which reads only its :data:`POLICY_ITEMS`): a
+        model of someone else's is safe to play."""
         from stable_baselines3.common.save_util import load_from_zip_file
 
+        from sb3_tennis.safeload import model_objects
+
         try:
-            data, params, _ = load_from_zip_file(path, device="cpu", custom_objects=policy_data(path))
+            objects = model_objects(path, POLICY_ITEMS)
+            data, params, _ = load_from_zip_file(path, device="cpu", custom_objects=objects)
             policy = data["policy_class"](
                 data["observation_space"],
                 data["action_space"],

@@ -314,11 +314,15 @@ class MADDPG(TD3):
 
     @classmethod
     def load(cls, path: Any, env: Any = None, device: th.device | str = "auto", **kwargs: Any) -> MADDPG:
-        """SB3's ``load``, refusing files that another algorithm saved."""
+        """SB3's ``load``, refusing files that another algorithm saved (told by their policy class,
+        which is read by :mod:`sb3_tennis.safeload`'s reader, and nothing else of the file)."""
         from stable_baselines3.common.save_util import load_from_zip_file
 
+        from sb3_tennis.safeload import model_objects
+
         try:
-            data, _, _ = load_from_zip_file(path, device="cpu", load_data=True)
+            objects = model_objects(path, ("policy_class",))
+            data, _, _ = load_from_zip_file(path, device="cpu", custom_objects=objects, load_data=True)
         except Exception as e:
             raise ValueError(f"cannot read a model from {str(path)!r}: {e}") from e
         policy_class = (data or {}).get("policy_class")
