@@ -2,66 +2,139 @@
 
 An SB3 ``.zip`` keeps what JSON cannot hold (spaces, classes, noise, arrays) as pickles, and a
 replay buffer is one pickle: unpickling may call any function the file names. Here they are read by
-:class:`Unpickler`, which gives a file only numpy's arrays and random generators, torch's tensors
-(their bytes read with ``torch.load(weights_only=True)``), ``deque``, ``OrderedDict``,
-``torch.device``, and classes of the kinds a model is made of (:func:`safe_kinds`: numpy's scalar
-types, policies, spaces, torch layers and optimisers, replay buffers, action noise, SB3's schedules
-and ``TrainFreq``, ``VecNormalize`` and its statistics) from the trusted packages
-(:data:`sb3_tennis.config.TRUSTED_PACKAGES`), torch, or modules imported already (a policy class of
-your own: nothing new is imported). Anything else is refused, naming the item and what it names,
-before any of it runs. The weights themselves SB3 reads with ``torch.load(weights_only=True)``.
+:class:`Unpickler`, which gives a file only numpy's plain arrays, dtypes and scalars and its random
+generators (through stand-ins that make nothing else), ``deque``, ``OrderedDict``, ``torch.device``,
+and classes of the kinds a model is made of (:func:`_kinds`): policies, torch layers and
+optimisers and numpy's scalar types, which a file may name but not make, and spaces, replay
+buffers, action noise, SB3's schedules and ``TrainFreq``, ``VecNormalize`` and its statistics. A
+class is looked up in a module imported already (the project's, SB3's and sb3-contrib's model
+modules are imported first; a policy class of your own: import its module first), by its plain
+name: the reader imports nothing and follows no dotted name. It sets no state on a class or a
+module. Anything else is refused, naming the item and what it names, before any of it runs; so is
+a malformed file. The weights SB3 reads with ``torch.load(weights_only=True)``; the few items SB3
+builds anew on load (:data:`REBUILT_ITEMS`) are left unread.
 
 :func:`load_model` is SB3's ``load`` with every pickled item read so; :func:`load_replay_buffer`
-is ``model.load_replay_buffer``'s. Training runs, pretrained policies, exports and self-play
-opponents load through them; inside :func:`sb3_reads_safely`, SB3's own ``load``,
+is ``model.load_replay_buffer``'s. Training runs, pretrained policies, exports, MADDPG's ``load``
+and self-play opponents load through them; inside :func:`sb3_reads_safely`, SB3's own ``load``,
 ``load_replay_buffer`` and ``VecNormalize.load`` do too (``python -m sb3_tennis.zoo``: rl_zoo3's
 enjoy, record_video and ``--trained-agent``). A file you trust that holds more (a schedule written
-as a Python function, a class of a package not imported) loads with SB3's own ``load``.
+as a Python function, a class of a module not imported) loads with SB3's own ``load``.
 """
 
 from __future__ import annotations
 
 import base64
+import functools
+import importlib
+import importlib.util
 import io
 import json
 import pickle
 import sys
+import types
 import zipfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-# numpy's arrays and scalars (protocols 2 to 5, numpy 1 and 2), and the functions torch's tensors
-# are rebuilt with; the constructor classes below are callable too
+# numpy's arrays and scalars (protocols 2 to 5, numpy 1 and 2), looked up by exact name; functions
+# of this module stand in for numpy.dtype and numpy's random generators (:data:`STAND_INS`)
+BIT_GENERATORS = (
+    ("pcg64", "PCG64"),
+    ("pcg64", "PCG64DXSM"),
+    ("mt19937", "MT19937"),
+    ("philox", "Philox"),
+    ("sfc64", "SFC64"),
+)
 ARRAY_GLOBALS = (("multiarray", "_reconstruct"), ("multiarray", "scalar"), ("numeric", "_frombuffer"))
 SAFE_GLOBALS = {
-    ("numpy", "dtype"),
     ("numpy", "ndarray"),
     *((f"numpy.{core}.{module}", name) for core in ("core", "_core") for module, name in ARRAY_GLOBALS),
+    *((f"numpy.random._{module}", name) for module, name in BIT_GENERATORS),
+    ("numpy.random.bit_generator", "SeedSequence"),
     ("collections", "deque"),
     ("collections", "OrderedDict"),
     ("torch", "device"),
-    ("torch._utils", "_rebuild_tensor_v2"),
-    ("torch._utils", "_rebuild_parameter"),
 }
-RANDOM_MODULES = ("numpy.random._pickle", "numpy.random.bit_generator", "numpy.random._generator") + tuple(
-    f"numpy.random._{name}" for name in ("pcg64", "mt19937", "philox", "sfc64")
-)  # a space's random generator: numpy's generators and their states, nothing else
-# items SB3's load builds anew from the others (OffPolicyAlgorithm._setup_model): left unread
-REBUILT_ITEMS = ("lr_schedule",)
+# items SB3's load builds anew from the others (OffPolicyAlgorithm._setup_model, TD3's BatchNorm
+# statistics): left unread
+REBUILT_ITEMS = (
+    "lr_schedule",
+    *(f"{net}_batch_norm_stats{t}" for net in ("actor", "critic") for t in ("", "_target")),
+)
+# where the classes a model is made of live: imported before a file is read, since a file's own
+# names are only looked up in modules imported already, never imported
+MODEL_MODULES = (
+    "gymnasium.spaces",
+    "stable_baselines3.common.buffers",
+    "stable_baselines3.common.noise",
+    "stable_baselines3.common.type_aliases",
+    "stable_baselines3.common.utils",
+    "stable_baselines3.common.vec_env",
+    "stable_baselines3.td3.policies",
+    "stable_baselines3.sac.policies",
+    "sb3_tennis.policies",
+    "sb3_tennis.callbacks",
+    "sb3_tennis.maddpg",
+)
+OPTIONAL_MODEL_MODULES = ("sb3_contrib.crossq.policies", "sb3_contrib.tqc.policies")
 
 
-def _tensor_bytes(b: bytes) -> Any:
-    """``torch.storage._load_from_bytes`` (how a pickled tensor keeps its storage), with
-    ``weights_only=True``: torch's own reads it with ``weights_only=False``, which runs any code."""
-    import torch as th
+def _dtype(obj: Any, align: bool = False, copy: bool = False) -> Any:
+    import numpy as np
 
-    return th.load(io.BytesIO(b), weights_only=True)
+    dtype = np.dtype(obj, align, copy)
+    if dtype.hasobject or dtype.fields is not None or dtype.subdtype is not None:
+        raise pickle.UnpicklingError(
+            f"dtype {dtype}: only plain (not object, structured or subarray) dtypes are read"
+        )
+    return dtype
 
 
-def safe_kinds() -> tuple[type, ...]:
-    """The base classes a pickled class must derive from to be read (see the module's docstring)."""
+def _seed_sequence(*_: Any) -> Any:
+    """A generator's SeedSequence, only used to spawn children: a fresh one, its state unread
+    (:meth:`Unpickler.load_build` skips it)."""
+    import numpy as np
+
+    return np.random.SeedSequence()
+
+
+def _bit_generator(bit_generator: Any = "MT19937") -> Any:
+    """numpy's ``__bit_generator_ctor``, which makes any class it is given: here one of numpy's."""
+    import numpy as np
+
+    known = [getattr(np.random, name) for _, name in BIT_GENERATORS]
+    by_name = {c.__name__: c for c in known}
+    cls = by_name.get(bit_generator) if isinstance(bit_generator, str) else bit_generator
+    if cls not in known:
+        raise pickle.UnpicklingError(f"bit generator {bit_generator!r}: expected one of {sorted(by_name)}")
+    return cls()
+
+
+def _generator(bit_generator: Any = "MT19937", bit_generator_ctor: Any = None) -> Any:
+    """numpy's ``__generator_ctor``, with :func:`_bit_generator` whatever ctor the file names."""
+    import numpy as np
+
+    return np.random.Generator(
+        bit_generator if isinstance(bit_generator, np.random.BitGenerator) else _bit_generator(bit_generator)
+    )
+
+
+STAND_INS = {
+    ("numpy", "dtype"): _dtype,  # no object or structured dtypes: their bytes would be read as pointers
+    ("numpy.random.bit_generator", "__pyx_unpickle_SeedSequence"): _seed_sequence,
+    ("numpy.random._pickle", "__bit_generator_ctor"): _bit_generator,
+    ("numpy.random._pickle", "__generator_ctor"): _generator,
+}
+
+
+@functools.cache
+def _kinds() -> tuple[tuple[type, ...], tuple[type, ...]]:
+    """The base classes a pickled class must derive from to be read, and of those the ones only
+    named, never made (a policy's class, its layers, optimiser and scalar types): see the module's
+    docstring."""
     import gymnasium as gym
     import numpy as np
     import torch as th
@@ -73,37 +146,88 @@ def safe_kinds() -> tuple[type, ...]:
     from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule, LinearSchedule
     from stable_baselines3.common.vec_env import VecNormalize
 
-    schedules = (FloatSchedule, LinearSchedule, ConstantSchedule, TrainFreq, TrainFrequencyUnit)
-    models = (BaseModel, gym.spaces.Space, th.nn.Module, th.optim.Optimizer, BaseBuffer, ActionNoise)
-    return (np.generic, *models, *schedules, VecNormalize, RunningMeanStd)
+    for module in MODEL_MODULES + tuple(
+        m for m in OPTIONAL_MODEL_MODULES if importlib.util.find_spec(m.split(".")[0])
+    ):
+        importlib.import_module(module)
+    named = (np.generic, BaseModel, th.nn.Module, th.optim.Optimizer)
+    made = (gym.spaces.Space, BaseBuffer, ActionNoise, FloatSchedule, LinearSchedule, ConstantSchedule,
+            TrainFreq, TrainFrequencyUnit, VecNormalize, RunningMeanStd)  # fmt: skip
+    return named + made, named
 
 
-class Unpickler(pickle.Unpickler):
-    """A pickle reader that looks up only what :mod:`sb3_tennis.safeload` allows."""
+class Unpickler(pickle._Unpickler):
+    """A pickle reader that looks up only what :mod:`sb3_tennis.safeload` allows, in modules
+    imported already (it imports nothing), makes no instance of a class that is only named, and
+    sets no state on a class or module (the pure-Python reader, whose opcodes can be checked)."""
 
     def find_class(self, module: str, name: str) -> Any:
-        from sb3_tennis.config import distrust
+        if (module, name) in SAFE_GLOBALS:
+            return getattr(importlib.import_module(module), name)
+        if (module, name) in STAND_INS:
+            return STAND_INS[module, name]
+        if "." in name or name.startswith("_"):
+            raise pickle.UnpicklingError(f"{module}.{name}: not a name a model file holds")
+        kinds, _ = _kinds()
+        mod = sys.modules.get(module)
+        if mod is None:
+            raise pickle.UnpicklingError(
+                f"{module}.{name}: its module is not imported (a class of your own: import its module "
+                "first, in Python)"
+            )
+        obj = vars(mod).get(name)
+        if isinstance(obj, type) and issubclass(obj, kinds):
+            return obj
+        raise pickle.UnpicklingError(f"{module}.{name} is not a class a model is made of")
 
-        if (module, name) in SAFE_GLOBALS or module in RANDOM_MODULES:
-            return super().find_class(module, name)
-        if (module, name) == ("torch.storage", "_load_from_bytes"):
-            return _tensor_bytes
-        reason = distrust(module)
-        if reason is None or module in sys.modules or module.partition(".")[0] == "torch":
-            obj = super().find_class(module, name)
-            if isinstance(obj, type) and issubclass(obj, safe_kinds()):
-                return obj
-            raise pickle.UnpicklingError(f"{module}.{name} is not a class a model is made of")
-        raise pickle.UnpicklingError(
-            f"{module}.{name}: its module {reason}, and is not imported (a class of your own: import "
-            "its module first, in Python)"
-        )
+    def _check_call(self, func: Any) -> None:
+        _, named = _kinds()
+        if isinstance(func, type) and issubclass(func, named):
+            raise pickle.UnpicklingError(
+                f"{func.__module__}.{func.__qualname__}: a model file names it, never makes one"
+            )
+
+    def load_reduce(self) -> None:
+        self._check_call(self.stack[-2])
+        super().load_reduce()
+
+    def load_newobj(self) -> None:
+        self._check_call(self.stack[-2])
+        super().load_newobj()
+
+    def load_newobj_ex(self) -> None:
+        self._check_call(self.stack[-3])
+        super().load_newobj_ex()
+
+    def load_build(self) -> None:
+        import numpy as np
+
+        inst, state = self.stack[-2], self.stack[-1]
+        if isinstance(inst, (type, types.ModuleType)):
+            raise pickle.UnpicklingError(f"state for {inst!r}: a file sets none on a class or module")
+        if isinstance(inst, np.random.SeedSequence):  # the stand-in's: its state is not read
+            self.stack.pop()
+            return
+        if isinstance(inst, np.dtype):
+            plain = isinstance(state, tuple) and len(state) in (8, 9) and state[2:5] == (None, None, None)
+            if not (plain and state[5] in (-1, inst.itemsize) and state[6] in (-1, inst.alignment)
+                    and state[7] == inst.flags and (len(state) == 8 or state[8] is None)):  # fmt: skip
+                raise pickle.UnpicklingError(f"dtype {inst}: its state is not a plain dtype's")
+        super().load_build()
+
+    dispatch = dict(pickle._Unpickler.dispatch)  # type: ignore[attr-defined]
+    dispatch[pickle.REDUCE[0]] = load_reduce
+    dispatch[pickle.NEWOBJ[0]] = load_newobj
+    dispatch[pickle.NEWOBJ_EX[0]] = load_newobj_ex
+    dispatch[pickle.BUILD[0]] = load_build
+    for opcode in (pickle.INST, pickle.OBJ):  # protocol 0 and 1 instances: no model file has them
+        dispatch.pop(opcode[0], None)
 
 
 def _read(raw: bytes, what: str) -> Any:
     try:
         return Unpickler(io.BytesIO(raw)).load()
-    except pickle.UnpicklingError as e:
+    except Exception as e:  # refused, or a malformed file
         raise ValueError(f"{what}: {e}; refused, unread (a file you trust loads with SB3's own load)") from e
 
 

@@ -31,8 +31,10 @@ adds, for the duration of the command:
   (``-params`` values on the command line are still evaluated by rl_zoo3's argument parser.)
 - **files read without running code**: rl_zoo3 reads a run's ``config.yml`` and ``args.yml`` with
   ``yaml.UnsafeLoader`` and its model with SB3's ``load`` (pickles); here the YAML files are read by
-  :class:`ZooYamlLoader` (safe YAML and rl_zoo3's ``OrderedDict``) and the model, replay buffer and
-  VecNormalize files by :mod:`sb3_tennis.safeload`, so a run folder of someone else's can be enjoyed.
+  :class:`ZooYamlLoader` (safe YAML and rl_zoo3's ``OrderedDict``), ``config.yml``'s strings that
+  rl_zoo3 would ``eval`` or import (``normalize``, wrappers, callbacks) are checked first
+  (:func:`get_saved_hyperparams`), and the model, replay buffer and VecNormalize files are read by
+  :mod:`sb3_tennis.safeload`, so a run folder of someone else's can be enjoyed.
 - ``--conf-file`` defaults to the project's ``zoo_configs/<algo>.yml`` for the Tennis env ids; an
   algorithm without one there (``--algo sac``) needs ``--conf-file``, rather than training on
   rl_zoo3's own defaults for that algorithm.
@@ -70,7 +72,7 @@ from rl_zoo3.hyperparams_opt import HYPERPARAMS_SAMPLER
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 
 from sb3_tennis import views
-from sb3_tennis.config import Hyperparams, packaged, parse_expression, read_entry, resolve
+from sb3_tennis.config import Hyperparams, named_objects, packaged, parse_expression, read_entry, resolve
 from sb3_tennis.core import N_COURTS, check_courts
 from sb3_tennis.safeload import sb3_reads_safely
 from sb3_tennis.train import ENV_IDS, algorithms, check_train_freq, make_env, zoo_config_path
@@ -99,12 +101,43 @@ def _ordered_dict(loader: yaml.SafeLoader, node: yaml.Node) -> dict[Any, Any]:
 ZooYamlLoader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict", _ordered_dict)
 
 
+_RL_ZOO3_SAVED_HYPERPARAMS = rl_zoo3.utils.get_saved_hyperparams
+
+
+def get_saved_hyperparams(stats_path: str, norm_reward: bool = False, test_mode: bool = False) -> Any:
+    """rl_zoo3's, on a run's ``config.yml`` checked first, since rl_zoo3 ``eval``s its ``normalize``
+    string and imports the modules its ``env_wrapper``, ``vec_env_wrapper`` and ``callback`` name:
+    ``normalize`` must be a bool, a mapping or a string :func:`sb3_tennis.config.parse_expression`
+    reads as one, and the classes named those a config may name (``vec_env_wrapper`` none)."""
+    config = Path(stats_path) / "config.yml"
+    if config.is_file():
+        saved = yaml.load(config.read_text(), Loader=ZooYamlLoader) or {}
+        try:
+            if not isinstance(saved, dict):
+                raise ValueError(f"expected a mapping of hyperparameters, got {type(saved).__name__}")
+            normalize = saved.get("normalize", False)
+            try:
+                parsed = parse_expression(normalize) if isinstance(normalize, str) else normalize
+            except ValueError as e:
+                raise ValueError(f"normalize: {e}") from e
+            if not isinstance(parsed, (bool, dict)):
+                raise ValueError(f"normalize: {normalize!r} is not a bool or a mapping")
+            if saved.get("vec_env_wrapper") is not None:
+                raise ValueError("vec_env_wrapper: not a key of this project's entries")
+            for key in ("env_wrapper", "callback"):
+                named_objects(saved.get(key), key)  # a name outside the trusted packages: refused, unimported
+        except ValueError as e:
+            raise ValueError(f"{config}: {e}") from e
+    return _RL_ZOO3_SAVED_HYPERPARAMS(stats_path, norm_reward, test_mode)
+
+
 @contextlib.contextmanager
 def registered() -> Iterator[list[str]]:
     """Inside: the project's algorithms in rl_zoo3's ``ALGOS``, and rl_zoo3 building the shared view
     (``rl_zoo3.train.ExperimentManager`` is :class:`TennisExperimentManager`, ``create_test_env`` is
-    :func:`create_test_env`), a run's YAML files read by :class:`ZooYamlLoader` and its model, replay
-    buffer and VecNormalize files by :func:`sb3_tennis.safeload.sb3_reads_safely`. Everything is put
+    :func:`create_test_env`), a run's YAML files read by :class:`ZooYamlLoader` (its ``config.yml``
+    checked by :func:`get_saved_hyperparams`) and its model, replay buffer and VecNormalize files by
+    :func:`sb3_tennis.safeload.sb3_reads_safely`. Everything is put
     back on exit. Yields the algorithms added."""
     algos = rl_zoo3.utils.ALGOS  # the one dict that rl_zoo3's train, enjoy and record_video read
     added = [name for name in algorithms() if name not in algos]
@@ -113,6 +146,8 @@ def registered() -> Iterator[list[str]]:
         (rl_zoo3.enjoy, "create_test_env", create_test_env),
         (rl_zoo3.utils, "create_test_env", create_test_env),  # record_video imports it from here
         (yaml, "UnsafeLoader", ZooYamlLoader),  # how rl_zoo3 reads a run's config.yml and args.yml
+        (rl_zoo3.enjoy, "get_saved_hyperparams", get_saved_hyperparams),
+        (rl_zoo3.utils, "get_saved_hyperparams", get_saved_hyperparams),  # record_video's
     ]
     saved = [(module, name, getattr(module, name)) for module, name, _ in patches]
     try:

@@ -139,6 +139,9 @@ def test_a_pretrained_file_that_would_run_code_is_refused_unrun(package, tmp_pat
     monkeypatch.setenv(pretrained.DIR_ENV, str(tmp_path / "pkg"))
     with pytest.raises(ValueError, match="observation_space: posix.system is not a class a model is made of"):
         pretrained.load(name)
+    if name == "md":  # MADDPG's own load, called directly, reads the file so too
+        with pytest.raises(ValueError, match="observation_space: posix.system is not a class"):
+            MADDPG.load(tmp_path / "pkg" / "md.zip")
     assert not (tmp_path / "pwned").exists()
 
 

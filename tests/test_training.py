@@ -137,7 +137,7 @@ def test_a_policy_file_is_read_without_running_code_from_it(tmp_path):
         assert not (tmp_path / "pwned").exists()
     global_pwn = b"cpwn.policies\nPolicy\n."  # a pickle of one global, the class pwn.policies.Policy
     unimported = with_item(tmp_path / "model.zip", tmp_path / "u.zip", "policy_class", global_pwn)
-    with pytest.raises(ValueError, match=r"pwn.policies.Policy: its module is not in a package .*imported"):
+    with pytest.raises(ValueError, match=r"pwn.policies.Policy: its module is not imported"):
         FrozenPolicy.load(unimported)  # refused before its module is imported
     assert "pwn" not in sys.modules
     # the items a policy does not need (schedules, buffer classes) are left unread
@@ -180,6 +180,8 @@ def test_a_model_and_its_replay_buffer_load_without_running_code_from_them(tmp_p
     assert loaded.num_timesteps == model.num_timesteps == 80
     assert repr(loaded.action_noise) == repr(model.action_noise)  # SB3's VectorizedActionNoise of two
     assert loaded.train_freq == model.train_freq
+    state = loaded.action_space.np_random.bit_generator.state  # a space's generator, as SB3 reads it
+    assert state == DDPG.load(tmp_path / "model.zip").action_space.np_random.bit_generator.state
     assert np.array_equal(loaded.replay_buffer.observations, model.replay_buffer.observations)
     assert loaded.replay_buffer.pos == model.replay_buffer.pos
     pwned = tmp_path / "pwned"
@@ -189,7 +191,9 @@ def test_a_model_and_its_replay_buffer_load_without_running_code_from_them(tmp_p
             load_model(DDPG, bad, device="cpu")
         assert not pwned.exists()
     tensor = with_item(tmp_path / "model.zip", tmp_path / "t.zip", "_last_obs", TensorBytes(pwned))
-    with pytest.raises(ValueError, match="_last_obs: Weights only load failed"):
+    with pytest.raises(
+        ValueError, match="_last_obs: torch.storage._load_from_bytes: not a name a model file"
+    ):
         load_model(DDPG, tensor, device="cpu")
     (tmp_path / "touch.pkl").write_bytes(pickle.dumps(Touch(pwned)))
     with pytest.raises(ValueError, match=r"replay buffer .*touch.pkl.*: posix.system is not a class"):
@@ -215,6 +219,51 @@ def test_a_model_and_its_replay_buffer_load_without_running_code_from_them(tmp_p
     assert not pwned.exists()
     DDPG.load(tmp_path / "action_noise.zip", device="cpu")  # outside, SB3's own load runs it: a live file
     assert pwned.exists()
+
+
+def short(text):
+    return pickle.SHORT_BINUNICODE + bytes([len(text)]) + text.encode()
+
+
+def named(module, name):
+    """Protocol 4's lookup of ``module``'s ``name``, which may be dotted."""
+    return short(module) + short(name) + pickle.STACK_GLOBAL
+
+
+P4 = pickle.PROTO + b"\x04"
+LINEAR = named("torch.nn.modules.linear", "Linear")
+STRUCTURED = pickle.dumps(np.dtype([("a", "<f8")]), protocol=4)  # plain V8, then fields set by BUILD
+
+
+@pytest.mark.parametrize(
+    "raw, message",
+    [
+        # os.system reached through a dotted name from an allowed module
+        (P4 + named("numpy.random._generator", "np._core._methods.os.system") + short("touch pwned")
+         + pickle.TUPLE1 + pickle.REDUCE + pickle.STOP, "_methods.os.system: not a name a model file holds"),
+        (P4 + named("numpy", "load") + pickle.STOP, "numpy.load is not a class a model is made of"),
+        (P4 + named("rl_zoo3.benchmark", "X") + pickle.STOP, "benchmark.X: its module is not imported"),
+        (pickle.dumps(np.array([None], dtype=object), protocol=4), "dtype object: only plain"),  # pointers
+        (STRUCTURED, r"dtype \|V8: its state is not a plain dtype's"),
+        (P4 + LINEAR + pickle.BININT1 + b"\x02" + pickle.BININT1 + b"\x02" + pickle.TUPLE2 + pickle.REDUCE
+         + pickle.STOP, "torch.nn.modules.linear.Linear: a model file names it, never makes one"),
+        (P4 + LINEAR + pickle.EMPTY_DICT + short("forward") + pickle.NONE + pickle.SETITEM + pickle.BUILD
+         + pickle.STOP, "state for <class 'torch.nn.modules.linear.Linear'>: a file sets none on a class"),
+        (b"(ipwn\nX\n.", "item"),  # protocol 0's INST: no model file has it
+        (b"\x80\x04truncated", "item"),
+    ],
+)  # fmt: skip
+def test_the_model_reader_refuses_what_a_model_file_never_holds(tmp_path, raw, message):
+    from sb3_tennis.safeload import load_model
+
+    model = DDPG("MlpPolicy", make_view("selfplay"), seed=0, **TINY)
+    model.save(tmp_path / "model.zip")
+    bad = with_item(tmp_path / "model.zip", tmp_path / "bad.zip", "item", raw)
+    before, forward, pi = set(sys.modules), th.nn.Linear.forward, np.pi
+    with pytest.raises(ValueError, match=message):
+        load_model(DDPG, bad, device="cpu")
+    assert set(sys.modules) == before and th.nn.Linear.forward is forward and np.pi == pi
+    assert not (tmp_path / "pwned").exists()
 
 
 def drive_callback(callback, model, infos_per_step):

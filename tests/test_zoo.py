@@ -4,6 +4,7 @@ view or an algorithm); the project's loader and rl_zoo3 read every entry the sam
 import argparse
 import contextlib
 import io
+import json
 import subprocess
 import sys
 
@@ -375,6 +376,16 @@ def test_enjoy_reads_a_run_folder_without_running_code_from_it(tmp_path):
     with pytest.raises(SystemExit, match="could not determine a constructor for the tag.*os.system"):
         zoo.main(enjoy)
     args_yml.write_text(good_args)
+    config_yml = run / env_name / "config.yml"
+    good_config = config_yml.read_text()
+    evil = f"__import__('os').system('touch {pwned}') or {{}}"  # rl_zoo3 evals a normalize string
+    config_yml.write_text(good_config + f"  - - normalize\n    - {json.dumps(evil)}\n")
+    with pytest.raises(SystemExit, match=r"config.yml: normalize: cannot evaluate .*__import__"):
+        zoo.main(enjoy)
+    config_yml.write_text(good_config + "  - - callback\n    - os.system\n")
+    with pytest.raises(SystemExit, match=r"config.yml: callback: 'os.system' is not in a package"):
+        zoo.main(enjoy)
+    config_yml.write_text(good_config)
     with_item(run / f"{env_name}.zip", tmp_path / "bad.zip", "action_noise", Touch(pwned))
     model.write_bytes((tmp_path / "bad.zip").read_bytes())
     with pytest.raises(

@@ -314,14 +314,15 @@ class MADDPG(TD3):
 
     @classmethod
     def load(cls, path: Any, env: Any = None, device: th.device | str = "auto", **kwargs: Any) -> MADDPG:
-        """SB3's ``load``, refusing files that another algorithm saved (told by their policy class,
-        which is read by :mod:`sb3_tennis.safeload`'s reader, and nothing else of the file)."""
+        """SB3's ``load``, refusing files that another algorithm saved (told by their policy class),
+        with every pickled item of the file read by :mod:`sb3_tennis.safeload`'s reader (given
+        ``custom_objects`` take precedence): nothing in the file runs."""
         from stable_baselines3.common.save_util import load_from_zip_file
 
         from sb3_tennis.safeload import model_objects
 
         try:
-            objects = model_objects(path, ("policy_class",))
+            objects = {**model_objects(path), **kwargs.pop("custom_objects", {})}
             data, _, _ = load_from_zip_file(path, device="cpu", custom_objects=objects, load_data=True)
         except Exception as e:
             raise ValueError(f"cannot read a model from {str(path)!r}: {e}") from e
@@ -335,4 +336,4 @@ class MADDPG(TD3):
                 f"{str(path)!r} was not saved by MADDPG (its policy is {name}); "
                 "load it with its own algorithm"
             )
-        return super().load(path, env=env, device=device, **kwargs)
+        return super().load(path, env=env, device=device, custom_objects=objects, **kwargs)
