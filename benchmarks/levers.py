@@ -138,16 +138,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
         ],
     ),
     # study joint-maddpg-entry's trial 5 (docs/tuning.md), on seeds the study never saw
-    "study-maddpg-trial5": {
-        "view": "joint",
-        "algo": "maddpg",
-        "learning_rate": 8.732748057450673e-05,
-        "tau": 0.0027125136516882482,
-        "callback": [
-            *noise(noise_type="course-ou", sigma=0.033610728492267664, theta=0.15),
-            per_episode(200),
-        ],
-    },
+    "study-maddpg-trial5": {"view": "joint", "algo": "maddpg", "entry": "maddpg:study-trial5"},
     "maddpg-course": {"view": "joint", "algo": "maddpg", "entry": "maddpg:course"},
     # MADDPG's entry of the comparison (the default's recipe, joint view), 3-step returns per agent
     "maddpg-nstep3": {"view": "joint", "algo": "maddpg", "n_steps": 3},

@@ -87,6 +87,9 @@ def parse_expression(text: str) -> Any:
 
 # the packages a config may import a class from; and the project's own benchmarks/ (its callbacks)
 TRUSTED_PACKAGES = ("sb3_tennis", "stable_baselines3", "sb3_contrib", "rl_zoo3", "gymnasium", "pettingzoo")
+# modules of the trusted packages whose import runs a command (top-level code that parses the
+# program's arguments, downloads, starts processes): never imported for a config
+COMMAND_MODULES = ("rl_zoo3.benchmark",)
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -120,6 +123,8 @@ def distrust(module: str) -> str | None:
     installed package (not a same-named folder beside the command), ``benchmarks`` only where it is
     this checkout's own."""
     top = module.partition(".")[0]
+    if module in COMMAND_MODULES or module.rpartition(".")[2] == "__main__":
+        return "is a command of its package, which its import would run"
     if top not in (*TRUSTED_PACKAGES, "benchmarks"):
         return f"is not in a package a config may import from: {', '.join(TRUSTED_PACKAGES)}"
     if top in sys.modules and top != "benchmarks":

@@ -25,6 +25,7 @@ as a Python function, a class of a module not imported) loads with SB3's own ``l
 from __future__ import annotations
 
 import base64
+import enum
 import functools
 import importlib
 import importlib.util
@@ -34,6 +35,7 @@ import pickle
 import sys
 import types
 import zipfile
+from collections import OrderedDict, deque
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -132,9 +134,9 @@ STAND_INS = {
 
 @functools.cache
 def _kinds() -> tuple[tuple[type, ...], tuple[type, ...]]:
-    """The base classes a pickled class must derive from to be read, and of those the ones only
-    named, never made (a policy's class, its layers, optimiser and scalar types): see the module's
-    docstring."""
+    """The classes a file may make (NEWOBJ, then their state as a plain dict) and the base classes
+    of those it may only name (a policy's class, its features extractor, its activations and
+    optimiser, numpy's scalar types): see the module's docstring."""
     import gymnasium as gym
     import numpy as np
     import torch as th
@@ -142,6 +144,7 @@ def _kinds() -> tuple[tuple[type, ...], tuple[type, ...]]:
     from stable_baselines3.common.noise import ActionNoise
     from stable_baselines3.common.policies import BaseModel
     from stable_baselines3.common.running_mean_std import RunningMeanStd
+    from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
     from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
     from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule, LinearSchedule
     from stable_baselines3.common.vec_env import VecNormalize
@@ -150,25 +153,48 @@ def _kinds() -> tuple[tuple[type, ...], tuple[type, ...]]:
         m for m in OPTIONAL_MODEL_MODULES if importlib.util.find_spec(m.split(".")[0])
     ):
         importlib.import_module(module)
-    named = (np.generic, BaseModel, th.nn.Module, th.optim.Optimizer)
     made = (gym.spaces.Space, BaseBuffer, ActionNoise, FloatSchedule, LinearSchedule, ConstantSchedule,
             TrainFreq, TrainFrequencyUnit, VecNormalize, RunningMeanStd)  # fmt: skip
-    return named + made, named
+    return made, (np.generic, BaseModel, BaseFeaturesExtractor, th.nn.Module, th.optim.Optimizer)
+
+
+def _nameable(obj: type) -> bool:
+    """A class a file may name but not make: a policy or features extractor of any module imported,
+    torch's own layers and activations (``torch.nn.modules``) and optimisers, numpy's scalar types."""
+    import numpy as np
+    import torch as th
+    from stable_baselines3.common.policies import BaseModel
+    from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+
+    module = obj.__module__
+    return (
+        issubclass(obj, (BaseModel, BaseFeaturesExtractor))
+        or (issubclass(obj, th.nn.Module) and module.startswith("torch.nn.modules."))
+        or (issubclass(obj, th.optim.Optimizer) and module.startswith("torch.optim."))
+        or (issubclass(obj, np.generic) and module.partition(".")[0] == "numpy")
+    )
 
 
 class Unpickler(pickle._Unpickler):
     """A pickle reader that looks up only what :mod:`sb3_tennis.safeload` allows, in modules
-    imported already (it imports nothing), makes no instance of a class that is only named, and
-    sets no state on a class or module (the pure-Python reader, whose opcodes can be checked)."""
+    imported already (it imports nothing); calls only the functions of :data:`SAFE_GLOBALS` and
+    :data:`STAND_INS` and enum lookups, and makes only the classes
+    of :func:`_kinds` (with ``__new__``), whose state must be a dict of plain attribute names
+    that shadow no method; sets no state on a class or module; fills only lists, deques, dicts and sets
+    (the pure-Python reader, whose opcodes can be checked)."""
+
+    def __init__(self, file: Any) -> None:
+        super().__init__(file)
+        self.callables: list[Any] = []  # what REDUCE may call: what find_class gave of these
 
     def find_class(self, module: str, name: str) -> Any:
-        if (module, name) in SAFE_GLOBALS:
-            return getattr(importlib.import_module(module), name)
-        if (module, name) in STAND_INS:
-            return STAND_INS[module, name]
+        if (module, name) in SAFE_GLOBALS or (module, name) in STAND_INS:
+            found = STAND_INS.get((module, name)) or getattr(importlib.import_module(module), name)
+            self.callables.append(found)
+            return found
         if "." in name or name.startswith("_"):
             raise pickle.UnpicklingError(f"{module}.{name}: not a name a model file holds")
-        kinds, _ = _kinds()
+        made, _ = _kinds()
         mod = sys.modules.get(module)
         if mod is None:
             raise pickle.UnpicklingError(
@@ -176,27 +202,36 @@ class Unpickler(pickle._Unpickler):
                 "first, in Python)"
             )
         obj = vars(mod).get(name)
-        if isinstance(obj, type) and issubclass(obj, kinds):
+        if isinstance(obj, type) and (issubclass(obj, made) or _nameable(obj)):
+            if issubclass(obj, enum.Enum):  # TrainFrequencyUnit('step'): a lookup
+                self.callables.append(obj)
             return obj
         raise pickle.UnpicklingError(f"{module}.{name} is not a class a model is made of")
 
-    def _check_call(self, func: Any) -> None:
-        _, named = _kinds()
-        if isinstance(func, type) and issubclass(func, named):
-            raise pickle.UnpicklingError(
-                f"{func.__module__}.{func.__qualname__}: a model file names it, never makes one"
-            )
+    @staticmethod
+    def _refuse(what: Any, why: str) -> None:
+        name = f"{what.__module__}.{what.__qualname__}" if isinstance(what, type) else type(what).__name__
+        raise pickle.UnpicklingError(f"{name}: {why}")
 
     def load_reduce(self) -> None:
-        self._check_call(self.stack[-2])
+        func = self.stack[-2]
+        if not any(func is f for f in self.callables):
+            made, _ = _kinds()
+            named_only = isinstance(func, type) and not issubclass(func, made)
+            self._refuse(func, "a model file names it, never makes one" if named_only else "not called")
         super().load_reduce()
 
+    def _check_new(self, cls: Any) -> None:
+        made, _ = _kinds()
+        if not (isinstance(cls, type) and issubclass(cls, made)):
+            self._refuse(cls, "a model file names it, never makes one")
+
     def load_newobj(self) -> None:
-        self._check_call(self.stack[-2])
+        self._check_new(self.stack[-2])
         super().load_newobj()
 
     def load_newobj_ex(self) -> None:
-        self._check_call(self.stack[-3])
+        self._check_new(self.stack[-3])
         super().load_newobj_ex()
 
     def load_build(self) -> None:
@@ -213,15 +248,74 @@ class Unpickler(pickle._Unpickler):
             if not (plain and state[5] in (-1, inst.itemsize) and state[6] in (-1, inst.alignment)
                     and state[7] == inst.flags and (len(state) == 8 or state[8] is None)):  # fmt: skip
                 raise pickle.UnpicklingError(f"dtype {inst}: its state is not a plain dtype's")
+        elif isinstance(inst, np.random.BitGenerator):  # (its state's dict, its SeedSequence)
+            if not (isinstance(state, tuple) and len(state) == 2 and isinstance(state[0], dict)
+                    and isinstance(state[1], (np.random.SeedSequence, type(None)))):  # fmt: skip
+                raise pickle.UnpicklingError(f"{type(inst).__name__}: its state is not a generator's")
+        elif not isinstance(inst, np.ndarray):  # numpy checks an array's state itself
+            self._check_attributes(inst, state)
         super().load_build()
 
+    @staticmethod
+    def _check_attributes(inst: Any, state: Any) -> None:
+        import inspect
+
+        if not isinstance(state, dict):
+            raise pickle.UnpicklingError(
+                f"{type(inst).__name__}: its state is a {type(state).__name__}, not a dict"
+            )
+        for key in state:
+            if not isinstance(key, str) or key.startswith("__"):
+                raise pickle.UnpicklingError(f"{type(inst).__name__}: attribute {key!r} refused")
+            shadowed = inspect.getattr_static(type(inst), key, None)
+            if callable(shadowed) or hasattr(shadowed, "__get__"):
+                raise pickle.UnpicklingError(
+                    f"{type(inst).__name__}: attribute {key!r} would hide its method"
+                )
+
+    def _check_target(self, target: Any, kinds: tuple[type, ...]) -> None:
+        if type(target) not in kinds:
+            self._refuse(target, f"a file fills only {', '.join(k.__name__ for k in kinds)}")
+
+    def load_append(self) -> None:
+        self._check_target(self.stack[-2], (list, deque))
+        super().load_append()
+
+    def load_appends(self) -> None:
+        self._check_target(self.metastack[-1][-1], (list, deque))
+        super().load_appends()
+
+    def load_setitem(self) -> None:
+        self._check_target(self.stack[-3], (dict, OrderedDict))
+        super().load_setitem()
+
+    def load_setitems(self) -> None:
+        self._check_target(self.metastack[-1][-1], (dict, OrderedDict))
+        super().load_setitems()
+
+    def load_additems(self) -> None:
+        self._check_target(self.metastack[-1][-1], (set,))
+        super().load_additems()
+
     dispatch = dict(pickle._Unpickler.dispatch)  # type: ignore[attr-defined]
-    dispatch[pickle.REDUCE[0]] = load_reduce
-    dispatch[pickle.NEWOBJ[0]] = load_newobj
-    dispatch[pickle.NEWOBJ_EX[0]] = load_newobj_ex
-    dispatch[pickle.BUILD[0]] = load_build
-    for opcode in (pickle.INST, pickle.OBJ):  # protocol 0 and 1 instances: no model file has them
-        dispatch.pop(opcode[0], None)
+    for opcode, method in (
+        (pickle.REDUCE, load_reduce), (pickle.NEWOBJ, load_newobj), (pickle.NEWOBJ_EX, load_newobj_ex),
+        (pickle.BUILD, load_build), (pickle.APPEND, load_append), (pickle.APPENDS, load_appends),
+        (pickle.SETITEM, load_setitem), (pickle.SETITEMS, load_setitems), (pickle.ADDITEMS, load_additems),
+    ):  # fmt: skip
+        dispatch[opcode[0]] = method
+    for opcode in (
+        pickle.INST,
+        pickle.OBJ,
+        pickle.EXT1,
+        pickle.EXT2,
+        pickle.EXT4,
+        pickle.PERSID,
+        pickle.BINPERSID,
+    ):
+        dispatch.pop(
+            opcode[0], None
+        )  # protocol 0 and 1 instances, extensions, persistent ids: no model file has them
 
 
 def _read(raw: bytes, what: str) -> Any:

@@ -232,6 +232,9 @@ def named(module, name):
 
 P4 = pickle.PROTO + b"\x04"
 LINEAR = named("torch.nn.modules.linear", "Linear")
+RMS = (
+    named("stable_baselines3.common.running_mean_std", "RunningMeanStd") + pickle.EMPTY_TUPLE + pickle.NEWOBJ
+)
 STRUCTURED = pickle.dumps(np.dtype([("a", "<f8")]), protocol=4)  # plain V8, then fields set by BUILD
 
 
@@ -249,6 +252,19 @@ STRUCTURED = pickle.dumps(np.dtype([("a", "<f8")]), protocol=4)  # plain V8, the
          + pickle.STOP, "torch.nn.modules.linear.Linear: a model file names it, never makes one"),
         (P4 + LINEAR + pickle.EMPTY_DICT + short("forward") + pickle.NONE + pickle.SETITEM + pickle.BUILD
          + pickle.STOP, "state for <class 'torch.nn.modules.linear.Linear'>: a file sets none on a class"),
+        (P4 + named("torch.export.unflatten", "InterpreterModule") + pickle.STOP,
+         "InterpreterModule is not a class a model is made of"),  # an nn.Module outside torch.nn
+        # a made object's class changed by slot state, its hooks set, its methods hidden
+        (P4 + RMS + pickle.NONE + pickle.EMPTY_DICT + short("__class__") + LINEAR + pickle.SETITEM
+         + pickle.TUPLE2 + pickle.BUILD + pickle.STOP, "its state is a tuple, not a dict"),
+        (P4 + RMS + pickle.EMPTY_DICT + short("__reduce_ex__") + pickle.NONE + pickle.SETITEM + pickle.BUILD
+         + pickle.STOP, "attribute '__reduce_ex__' refused"),
+        (P4 + RMS + pickle.EMPTY_DICT + short("update") + pickle.NONE + pickle.SETITEM + pickle.BUILD
+         + pickle.STOP, "attribute 'update' would hide its method"),
+        (P4 + RMS + pickle.MARK + pickle.NONE + pickle.APPENDS + pickle.STOP, "fills only list, deque"),
+        # a made class called (VectorizedActionNoise deep-copies what it is given)
+        (P4 + named("stable_baselines3.common.noise", "VectorizedActionNoise") + pickle.NONE
+         + pickle.BININT1 + b"\x01" + pickle.TUPLE2 + pickle.REDUCE + pickle.STOP, "ActionNoise: not called"),
         (b"(ipwn\nX\n.", "item"),  # protocol 0's INST: no model file has it
         (b"\x80\x04truncated", "item"),
     ],
@@ -504,6 +520,7 @@ SET_SEED = "stable_baselines3.common.utils.set_random_seed"
         ("callback", [{"os.system": {"command": "touch pwned"}}], f"'os.system' {UNTRUSTED}"),
         ("callback", "builtins.print", f"'builtins.print' {UNTRUSTED}"),
         ("callback", "pwn.Callback", f"'pwn.Callback' {UNTRUSTED}"),  # pwn.py is never imported
+        ("callback", "rl_zoo3.benchmark.X", "'rl_zoo3.benchmark.X' is a command of its package"),  # never run
         ("callback", SET_SEED, f"{FUNCTION} stable_baselines3's BaseCallback"),
         ("callback", ["sb3_tennis.callbacks.CSV_FIELDS"], "'sb3_tennis.callbacks.CSV_FIELDS' is a tuple"),
         ("env_wrapper", POPEN, f"'subprocess.Popen' {UNTRUSTED}"),

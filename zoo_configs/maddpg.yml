@@ -13,8 +13,9 @@
 # joint action at its second layer; one court, Adam 2e-4, batch 128, buffer 1e5, tau 5e-3, the
 # course's noise (uniform increments) with sigma 0.1, theta 0.15, 200 gradient steps per episode.
 # Measured by benchmarks/compare_setups.py (docs/benchmark.md).
-# Tuned by study joint-maddpg-entry (docs/tuning.md: 4 complete trials, seeds 100-101): its best
-# trial is this entry itself (trial 0, a value of 63,541 mean court steps to solve).
+# Tuned by study joint-maddpg-entry (docs/tuning.md: 6 complete trials, seeds 100-101), around
+# this entry (trial 0, a value of 63,541 mean court steps to solve); its best trial, 5 (30,477), is
+# the entry study-trial5 below. The study is made around this entry, so it stays as it is here.
 sb3_tennis/TennisJoint-v0:
   n_timesteps: !!float 2e6
   policy: MlpPolicy
@@ -31,6 +32,29 @@ sb3_tennis/TennisJoint-v0:
   policy_kwargs: "dict(net_arch=[128, 128], course=True, norm='batch')"
   callback:
     - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: course-ou, sigma: 0.1, theta: 0.15}
+    - sb3_tennis.callbacks.UpdatesPerEpisodeCallback: {updates: 200, max_per_step: 32}
+
+# Study joint-maddpg-entry's best trial, 5 (TPE's first; 6 complete trials, seeds 100-101): the
+# joint entry above with lr 8.7e-5, tau 2.7e-3 and the noise's sigma 0.034; a value of 30,477 mean
+# court steps to solve (both seeds, at 30,093 and 30,861) against the entry's 63,541 (one seed).
+# On seeds 0-3, which the study never saw (levers.py study-maddpg-trial5, 15 minutes a seed): seeds
+# 2 and 3 solved (33,150 and 24,540 court steps), 0 and 1 not (docs/tuning.md).
+study-trial5:
+  n_timesteps: !!float 2e6
+  policy: MlpPolicy
+  n_envs: 1
+  learning_rate: !!float 8.732748057450673e-05
+  buffer_size: 100000
+  batch_size: 128
+  tau: 0.0027125136516882482
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 4
+  learning_starts: 64
+  share_actor: true
+  policy_kwargs: "dict(net_arch=[128, 128], course=True, norm='batch')"
+  callback:
+    - sb3_tennis.callbacks.ActionNoiseCallback: {noise_type: course-ou, sigma: 0.033610728492267664, theta: 0.15}
     - sb3_tennis.callbacks.UpdatesPerEpisodeCallback: {updates: 200, max_per_step: 32}
 
 # MATD3: the TD3 refinements on top (twin critics per agent, target smoothing, delayed actors).

@@ -13,8 +13,9 @@
 # steps per episode and tau 5e-3) trained by TD3: twin critics, target smoothing and a delayed actor on top. The
 # course's agent under TD3 (4 per court step) is the lever course-td3 (docs/learning.md); this
 # entry is measured by benchmarks/compare_setups.py (docs/benchmark.md).
-# Tuned by study shared-td3-entry (docs/tuning.md: 5 complete trials, seeds 100-101): its best
-# trial is this entry itself (trial 0, a value of 29,488 mean court steps to solve).
+# Tuned by study shared-td3-entry (docs/tuning.md: 6 complete trials and 1 pruned, seeds
+# 100-101): its best trial is this entry itself (trial 0, a value of 29,488 mean court steps to
+# solve).
 sb3_tennis/TennisShared-v0:
   n_timesteps: !!float 2e6
   env_kwargs: {n_courts: 1}
