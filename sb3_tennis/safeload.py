@@ -2,17 +2,19 @@
 
 An SB3 ``.zip`` keeps what JSON cannot hold (spaces, classes, noise, arrays) as pickles, and a
 replay buffer is one pickle: unpickling may call any function the file names. Here they are read by
-:class:`Unpickler`, which gives a file only numpy's plain arrays, dtypes and scalars and its random
-generators (through stand-ins that make nothing else), ``deque``, ``OrderedDict``, ``torch.device``,
-and classes of the kinds a model is made of (:func:`_kinds`): policies, torch layers and
-optimisers and numpy's scalar types, which a file may name but not make, and spaces, replay
-buffers, action noise, SB3's schedules and ``TrainFreq``, ``VecNormalize`` and its statistics. A
-class is looked up in a module imported already (the project's, SB3's and sb3-contrib's model
-modules are imported first; a policy class of your own: import its module first), by its plain
-name: the reader imports nothing and follows no dotted name. It sets no state on a class or a
-module. Anything else is refused, naming the item and what it names, before any of it runs; so is
-a malformed file. The weights SB3 reads with ``torch.load(weights_only=True)``; the few items SB3
-builds anew on load (:data:`REBUILT_ITEMS`) are left unread.
+:class:`Unpickler`, which looks names up only in modules imported already (:data:`MODEL_MODULES`
+are imported first; a policy class of your own: import its module first), imports nothing and
+follows no dotted name. It calls only numpy's array helpers, ``deque``, ``OrderedDict``,
+``torch.device``, enum lookups and its own stand-ins for numpy's dtypes (plain ones only) and random
+generators (:data:`STAND_INS`). It makes, by ``__new__`` and then a plain dict of attributes that
+hide no method, only the classes model data is made of (spaces, replay buffers, action noise, SB3's
+schedules and ``TrainFreq``, ``VecNormalize`` and its statistics: :func:`_kinds`), and lets a file
+name but not make policies and features extractors, ``torch.nn``'s layers, ``torch.optim``'s
+optimisers and numpy's scalar types (:func:`_nameable`). It sets no state on a class or module and
+fills only lists, deques, dicts and sets. Anything else, or a malformed file, is refused with a
+ValueError naming the item and what it names, before any of it runs. The weights SB3 reads with
+``torch.load(weights_only=True)``; the few items SB3 builds anew on load (:data:`REBUILT_ITEMS`)
+are left unread.
 
 :func:`load_model` is SB3's ``load`` with every pickled item read so; :func:`load_replay_buffer`
 is ``model.load_replay_buffer``'s. Training runs, pretrained policies, exports, MADDPG's ``load``
@@ -52,8 +54,6 @@ BIT_GENERATORS = (
 )
 ARRAY_GLOBALS = (("multiarray", "_reconstruct"), ("multiarray", "scalar"), ("numeric", "_frombuffer"))
 SAFE_GLOBALS = {
-    ("numpy", "ndarray"),
-    *((f"numpy.{core}.{module}", name) for core in ("core", "_core") for module, name in ARRAY_GLOBALS),
     *((f"numpy.random._{module}", name) for module, name in BIT_GENERATORS),
     ("numpy.random.bit_generator", "SeedSequence"),
     ("collections", "deque"),
@@ -87,12 +87,43 @@ OPTIONAL_MODEL_MODULES = ("sb3_contrib.crossq.policies", "sb3_contrib.tqc.polici
 def _dtype(obj: Any, align: bool = False, copy: bool = False) -> Any:
     import numpy as np
 
-    dtype = np.dtype(obj, align, copy)
+    return _plain(np.dtype(obj, align, copy))
+
+
+def _plain(dtype: Any) -> Any:
+    import numpy as np
+
+    if not isinstance(dtype, np.dtype):
+        dtype = np.dtype(dtype)
     if dtype.hasobject or dtype.fields is not None or dtype.subdtype is not None:
         raise pickle.UnpicklingError(
             f"dtype {dtype}: only plain (not object, structured or subarray) dtypes are read"
         )
     return dtype
+
+
+def _array_helper(name: str) -> Any:
+    core = importlib.import_module("numpy._core" if importlib.util.find_spec("numpy._core") else "numpy.core")
+    return getattr(core.multiarray if name != "_frombuffer" else core.numeric, name)
+
+
+def _reconstruct(subtype: Any, shape: Any, dtype: Any) -> Any:
+    """numpy's ``_reconstruct`` (an array before its state), for plain arrays of plain dtypes only."""
+    import numpy as np
+
+    if subtype is not np.ndarray:
+        raise pickle.UnpicklingError(f"array type {subtype!r}: only numpy.ndarray is read")
+    return _array_helper("_reconstruct")(subtype, shape, _plain(dtype))
+
+
+def _scalar(dtype: Any, *args: Any) -> Any:
+    """numpy's ``scalar`` (a numpy scalar from its bytes), for plain dtypes only."""
+    return _array_helper("scalar")(_plain(dtype), *args)
+
+
+def _frombuffer(buf: Any, dtype: Any, shape: Any, order: Any) -> Any:
+    """numpy's ``_frombuffer`` (an array from protocol 5's buffer), for plain dtypes only."""
+    return _array_helper("_frombuffer")(buf, _plain(dtype), shape, order)
 
 
 def _seed_sequence(*_: Any) -> Any:
@@ -126,6 +157,11 @@ def _generator(bit_generator: Any = "MT19937", bit_generator_ctor: Any = None) -
 
 STAND_INS = {
     ("numpy", "dtype"): _dtype,  # no object or structured dtypes: their bytes would be read as pointers
+    **{
+        (f"numpy.{core}.{module}", name): helper
+        for core in ("core", "_core")
+        for (module, name), helper in zip(ARRAY_GLOBALS, (_reconstruct, _scalar, _frombuffer))
+    },
     ("numpy.random.bit_generator", "__pyx_unpickle_SeedSequence"): _seed_sequence,
     ("numpy.random._pickle", "__bit_generator_ctor"): _bit_generator,
     ("numpy.random._pickle", "__generator_ctor"): _generator,
@@ -188,6 +224,10 @@ class Unpickler(pickle._Unpickler):
         self.callables: list[Any] = []  # what REDUCE may call: what find_class gave of these
 
     def find_class(self, module: str, name: str) -> Any:
+        if (module, name) == ("numpy", "ndarray"):  # _reconstruct's first argument, never called
+            import numpy as np
+
+            return np.ndarray
         if (module, name) in SAFE_GLOBALS or (module, name) in STAND_INS:
             found = STAND_INS.get((module, name)) or getattr(importlib.import_module(module), name)
             self.callables.append(found)

@@ -265,6 +265,11 @@ STRUCTURED = pickle.dumps(np.dtype([("a", "<f8")]), protocol=4)  # plain V8, the
         # a made class called (VectorizedActionNoise deep-copies what it is given)
         (P4 + named("stable_baselines3.common.noise", "VectorizedActionNoise") + pickle.NONE
          + pickle.BININT1 + b"\x01" + pickle.TUPLE2 + pickle.REDUCE + pickle.STOP, "ActionNoise: not called"),
+        # numpy.ndarray called on the file's bytes as StringDType records: pointers the file chose
+        (P4 + named("numpy", "ndarray") + pickle.BININT1 + b"\x01" + pickle.TUPLE1 + short("T")
+         + pickle.SHORT_BINBYTES + b"\x10" + b"A" * 16 + pickle.TUPLE3 + pickle.REDUCE + pickle.STOP,
+         "numpy.ndarray: a model file names it, never makes one"),
+        (P4 + named("numpy", "dtype") + short("T") + pickle.TUPLE1 + pickle.REDUCE + pickle.STOP, "plain"),
         (b"(ipwn\nX\n.", "item"),  # protocol 0's INST: no model file has it
         (b"\x80\x04truncated", "item"),
     ],
@@ -275,6 +280,7 @@ def test_the_model_reader_refuses_what_a_model_file_never_holds(tmp_path, raw, m
     model = DDPG("MlpPolicy", make_view("selfplay"), seed=0, **TINY)
     model.save(tmp_path / "model.zip")
     bad = with_item(tmp_path / "model.zip", tmp_path / "bad.zip", "item", raw)
+    load_model(DDPG, tmp_path / "model.zip", device="cpu")  # the reader's own imports (MODEL_MODULES), once
     before, forward, pi = set(sys.modules), th.nn.Linear.forward, np.pi
     with pytest.raises(ValueError, match=message):
         load_model(DDPG, bad, device="cpu")
