@@ -43,8 +43,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-# numpy's arrays and scalars (protocols 2 to 5, numpy 1 and 2), looked up by exact name; functions
-# of this module stand in for numpy.dtype and numpy's random generators (:data:`STAND_INS`)
+# what a file may name by exact (module, name): numpy's bit generators and SeedSequence, deque,
+# OrderedDict and torch.device; numpy's dtype, array helpers (protocols 2 to 5, numpy 1 and 2) and
+# generator constructors go through this module's stand-ins (:data:`STAND_INS`)
 BIT_GENERATORS = (
     ("pcg64", "PCG64"),
     ("pcg64", "PCG64DXSM"),
@@ -102,6 +103,7 @@ def _plain(dtype: Any) -> Any:
     return dtype
 
 
+@functools.cache
 def _array_helper(name: str) -> Any:
     core = importlib.import_module("numpy._core" if importlib.util.find_spec("numpy._core") else "numpy.core")
     return getattr(core.multiarray if name != "_frombuffer" else core.numeric, name)
@@ -344,6 +346,7 @@ class Unpickler(pickle._Unpickler):
         (pickle.SETITEM, load_setitem), (pickle.SETITEMS, load_setitems), (pickle.ADDITEMS, load_additems),
     ):  # fmt: skip
         dispatch[opcode[0]] = method
+    # protocol 0 and 1 instances, extensions, persistent ids: no model file has them
     for opcode in (
         pickle.INST,
         pickle.OBJ,
@@ -353,9 +356,7 @@ class Unpickler(pickle._Unpickler):
         pickle.PERSID,
         pickle.BINPERSID,
     ):
-        dispatch.pop(
-            opcode[0], None
-        )  # protocol 0 and 1 instances, extensions, persistent ids: no model file has them
+        dispatch.pop(opcode[0], None)
 
 
 def _read(raw: bytes, what: str) -> Any:
@@ -365,11 +366,14 @@ def _read(raw: bytes, what: str) -> Any:
         raise ValueError(f"{what}: {e}; refused, unread (a file you trust loads with SB3's own load)") from e
 
 
-def model_objects(path: str | Path, keys: tuple[str, ...] | None = None) -> dict[str, Any]:
+def model_objects(
+    path: str | Path, keys: tuple[str, ...] | None = None, given: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """The pickled items of the SB3 model file ``path``, for ``load``'s ``custom_objects``, each
     read by :class:`Unpickler` (only ``keys``, if given; the rest, and :data:`REBUILT_ITEMS`, are
-    None). Raises ValueError naming an item that names anything else, and for a file that is no
-    SB3 model."""
+    None), under the ``custom_objects`` already ``given`` (those items are not read). Raises
+    ValueError naming an item that names anything else, and for a file that is no SB3 model."""
+    given = given or {}
     try:
         with zipfile.ZipFile(path) as z:
             data = json.loads(z.read("data"))
@@ -378,15 +382,15 @@ def model_objects(path: str | Path, keys: tuple[str, ...] | None = None) -> dict
     objects: dict[str, Any] = {}
     for key, item in data.items():
         if isinstance(item, dict) and ":serialized:" in item:
-            wanted = key not in REBUILT_ITEMS and (keys is None or key in keys)
+            wanted = key not in REBUILT_ITEMS and key not in given and (keys is None or key in keys)
             objects[key] = _read(base64.b64decode(item[":serialized:"]), key) if wanted else None
-    return objects
+    return {**objects, **given}
 
 
 def load_model(algo_class: type, path: str | Path, **kwargs: Any) -> Any:
     """``algo_class.load(path, **kwargs)`` with the file's pickled items read by :class:`Unpickler`
     (:func:`model_objects`; ``custom_objects`` in ``kwargs`` take precedence)."""
-    objects = {**model_objects(path), **kwargs.pop("custom_objects", {})}
+    objects = model_objects(path, given=kwargs.pop("custom_objects", None))
     return algo_class.load(path, custom_objects=objects, **kwargs)
 
 
@@ -420,7 +424,7 @@ def sb3_reads_safely() -> Iterator[None]:
 
     def load_from_zip_file(load_path: Any, load_data: bool = True, custom_objects: Any = None, **kw: Any):
         if load_data:
-            custom_objects = {**model_objects(load_path), **(custom_objects or {})}
+            custom_objects = model_objects(load_path, given=custom_objects)
             if hasattr(load_path, "seek"):
                 load_path.seek(0)
         return load_zip(load_path, load_data=load_data, custom_objects=custom_objects, **kw)

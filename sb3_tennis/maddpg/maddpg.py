@@ -322,7 +322,7 @@ class MADDPG(TD3):
         from sb3_tennis.safeload import model_objects
 
         try:
-            objects = {**model_objects(path), **kwargs.pop("custom_objects", {})}
+            objects = model_objects(path, given=kwargs.pop("custom_objects", None))
             data, _, _ = load_from_zip_file(path, device="cpu", custom_objects=objects, load_data=True)
         except Exception as e:
             raise ValueError(f"cannot read a model from {str(path)!r}: {e}") from e
