@@ -9,7 +9,8 @@ A variant is the base entry (``zoo_configs/ddpg.yml``, the shared view's) with s
 (``VARIANTS``; ``view``, ``algo`` and ``obs`` pick the setup, default shared, ddpg and local, and
 the base entry is then that view's in ``zoo_configs/<algo>.yml``). Each run goes to
 ``<out>/<variant>/seed<S>/`` (a ``python -m sb3_tennis.train`` run folder) and stops when solved,
-after ``--cap-episodes`` episodes or after ``--cap-seconds`` of training; one line per run is
+after ``--cap-episodes`` episodes, ``--cap-steps`` timesteps (court steps on a one-court joint
+view) or ``--cap-seconds`` of training; one line per run is
 appended to ``<out>/levers.csv``. A run killed before its line (Ctrl-C, SIGTERM, SIGKILL) is
 continued from its last complete checkpoint by the next command that names it, with the caps given
 then; its line counts the times (``resumes``): a resumed run plays new episodes from its
@@ -44,7 +45,7 @@ from sb3_tennis.train import Setup, train, zoo_config_path  # noqa: E402
 DEFAULT_OUT = ROOT / "benchmarks" / "results-levers"
 COLUMNS = (
     "variant", "seed", "solved_at", "episodes", "env_steps", "timesteps", "gradient_steps", "wall_clock",
-    "best_mean", "stopped_by", "cap_episodes", "cap_seconds", "machine", "resumes",
+    "best_mean", "stopped_by", "cap_episodes", "cap_seconds", "machine", "resumes", "cap_steps",
 )  # fmt: skip
 COURSE_NOISE = {"noise_type": "course-ou", "sigma": 0.1, "theta": 0.15}
 
@@ -137,7 +138,9 @@ VARIANTS: dict[str, dict[str, Any]] = {
             per_episode(400),
         ],
     ),
-    # study joint-maddpg-entry's trial 5 (docs/tuning.md), on seeds the study never saw
+    # study joint-maddpg-entry's trial 5 (docs/tuning.md), on seeds the study never saw, against the
+    # hand-set joint entry the study searched around (zoo_configs/maddpg.yml's sb3_tennis/TennisJoint-v0)
+    "joint-entry": {"view": "joint", "algo": "maddpg"},
     "study-maddpg-trial5": {"view": "joint", "algo": "maddpg", "entry": "maddpg:study-trial5"},
     "maddpg-course": {"view": "joint", "algo": "maddpg", "entry": "maddpg:course"},
     # MADDPG's entry of the comparison (the default's recipe, joint view), 3-step returns per agent
@@ -213,18 +216,22 @@ def done_runs(out: Path) -> set[tuple[str, int]]:
         return {(row["variant"], int(row["seed"])) for row in csv.DictReader(f)}
 
 
-def run_variant(name: str, seed: int, out: Path, cap_episodes: int, cap_seconds: float) -> dict[str, Any]:
+def run_variant(
+    name: str, seed: int, out: Path, cap_episodes: int, cap_seconds: float, cap_steps: int | None = None
+) -> dict[str, Any]:
     if name not in VARIANTS:
         raise ValueError(f"unknown variant {name!r}; expected one of {list(VARIANTS)}")
     folder = out / name / f"seed{seed}"
     folder.mkdir(parents=True, exist_ok=True)
     resumes_txt = folder / "resumes.txt"
     resumes = int(resumes_txt.read_text()) if resumes_txt.exists() else 0
-    caps = {"total_timesteps": 10**8, "max_episodes": cap_episodes, "max_seconds": cap_seconds}
+    caps = {"total_timesteps": cap_steps or 10**8, "max_episodes": cap_episodes, "max_seconds": cap_seconds}
     run = Run(folder)
     summary = run.summary()  # finished, and killed before its row: the row, nothing to train
     if summary is not None:
-        cap_episodes, cap_seconds = (run.setup().get(k) for k in ("max_episodes", "max_seconds"))
+        cap_episodes, cap_seconds, cap_steps = (
+            run.setup().get(k) for k in ("max_episodes", "max_seconds", "total_timesteps")
+        )
     elif run.state_json.exists():  # killed before its row: on from its last complete checkpoint
         atomic_write(resumes_txt, str(resumes + 1).encode())  # before: a run killed again counts it
         try:
@@ -245,8 +252,9 @@ def run_variant(name: str, seed: int, out: Path, cap_episodes: int, cap_seconds:
         setup = Setup(view, algo, obs, seed=seed, config=f"{config}:{name}", **caps)
         # a folder without a checkpoint holds nothing to keep (a run killed while it started)
         summary = train(setup, out=folder, overwrite=True, progress_bar=False, verbose=0)
-    row = {"variant": name, "seed": seed, **{k: summary.get(k) for k in COLUMNS[2:-1]}}
+    row = {"variant": name, "seed": seed, **{k: summary.get(k) for k in COLUMNS[2:-2]}}
     row.update(cap_episodes=cap_episodes, cap_seconds=cap_seconds, resumes=resumes)
+    row.update(cap_steps=cap_steps if cap_steps not in (None, 10**8) else "")
     append_row(out / "levers.csv", row)
     return row
 
@@ -372,6 +380,8 @@ def check_arguments(args: argparse.Namespace) -> None:
         raise ValueError(f"--cap-episodes {args.cap_episodes}: expected an integer >= 1")
     if not args.cap_seconds > 0:
         raise ValueError(f"--cap-seconds {args.cap_seconds:g}: expected seconds > 0")
+    if args.cap_steps is not None and args.cap_steps < 1:
+        raise ValueError(f"--cap-steps {args.cap_steps}: expected an integer >= 1")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -383,6 +393,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     parser.add_argument("--cap-episodes", type=int, default=SEED_REPORT_EPISODES)
     parser.add_argument("--cap-seconds", type=float, default=900)
+    parser.add_argument("--cap-steps", type=int, default=None, help="stop after this many timesteps")
     parser.add_argument("--list", action="store_true")
     parser.add_argument("--report", action="store_true")
     parser.add_argument(
@@ -416,7 +427,9 @@ def main(argv: list[str] | None = None) -> None:
                     print(f"{name} seed {seed}: in {args.out / 'levers.csv'} already, skipped", flush=True)
                     continue
                 try:
-                    row = run_variant(name, seed, args.out, args.cap_episodes, args.cap_seconds)
+                    row = run_variant(
+                        name, seed, args.out, args.cap_episodes, args.cap_seconds, args.cap_steps
+                    )
                 except RunBusy as e:  # another process trains it: the next run, as compare_setups does
                     print(f"{name} seed {seed}: skipped, {e}", flush=True)
                     continue

@@ -27,6 +27,7 @@ def test_a_variant_trains_the_base_entry_with_its_overrides(tmp_path, monkeypatc
     assert written == {**base, "env_kwargs": {"n_courts": 2}} and "obs" not in written
     assert kwargs["out"] == tmp_path / "full-2courts" / "seed3"
     assert (setup.max_episodes, setup.max_seconds) == (50, 7) and "callbacks" not in kwargs
+    assert setup.total_timesteps == 10**8 and row["cap_steps"] == ""  # no step cap: the caps above stop it
     assert row["solved_at"] == 321 and row["variant"] == "full-2courts"
     rows = list(csv.DictReader(open(tmp_path / "levers.csv")))
     assert rows == [{k: str(v) for k, v in row.items()}]
@@ -44,6 +45,7 @@ def test_an_unknown_variant_is_refused_with_the_known_ones(tmp_path):
         (["base", "--seed", "0", "-1"], "--seed -1: expected an integer from 0 to 2147483647"),
         (["base", "--cap-episodes", "0"], "--cap-episodes 0: expected an integer >= 1"),
         (["base", "--cap-seconds", "0"], "--cap-seconds 0: expected seconds > 0"),
+        (["base", "--cap-steps", "0"], "--cap-steps 0: expected an integer >= 1"),
     ],
 )
 def test_bad_variants_seeds_and_caps_are_refused_before_any_run(argv, message, tmp_path, monkeypatch):
@@ -51,6 +53,19 @@ def test_bad_variants_seeds_and_caps_are_refused_before_any_run(argv, message, t
     with pytest.raises(SystemExit, match=message):
         levers.main([*argv, "--out", str(tmp_path / "out")])
     assert not (tmp_path / "out").exists()
+
+
+def test_a_step_cap_is_the_runs_budget_of_timesteps_and_is_recorded(tmp_path, monkeypatch):
+    calls = []
+    monkeypatch.setattr(levers, "train", lambda setup, **kw: calls.append(setup) or {"env_steps": 40000})
+    levers.main(["joint-entry", "--cap-steps", "40000", "--cap-seconds", "5400", "--out", str(tmp_path)])
+    (setup,) = calls
+    assert (setup.view, setup.algo) == ("joint", "maddpg")
+    assert (setup.total_timesteps, setup.max_seconds) == (40000, 5400)
+    written = yaml.safe_load(open(setup.config.rsplit(":", 1)[0]))["joint-entry"]
+    assert written == levers.base_entry("joint", "maddpg")  # the hand-set joint entry, unchanged
+    (row,) = csv.DictReader(open(tmp_path / "levers.csv"))
+    assert (row["cap_steps"], row["cap_seconds"]) == ("40000", "5400.0")
 
 
 def test_course_variants_start_from_the_course_entry(tmp_path, monkeypatch):
