@@ -366,6 +366,24 @@ def _read(raw: bytes, what: str) -> Any:
         raise ValueError(f"{what}: {e}; refused, unread (a file you trust loads with SB3's own load)") from e
 
 
+def model_data(path: str | Path | io.BufferedIOBase) -> dict[str, Any]:
+    """The JSON ``data`` of the SB3 model file ``path``, found as SB3's ``load`` finds it (``.zip``
+    added where missing), its pickled items left as they are (``{":serialized:": ...}``). Raises
+    ValueError for a file that is no SB3 model."""
+    from stable_baselines3.common.save_util import open_path
+
+    try:
+        file = open_path(path, "r", verbose=0, suffix="zip")
+        try:
+            with zipfile.ZipFile(file) as z:
+                return json.loads(z.read("data"))
+        finally:
+            if file is not path:  # opened here
+                file.close()
+    except (OSError, ValueError, zipfile.BadZipFile, KeyError) as e:
+        raise ValueError(f"{str(path)!r} is no SB3 model file: {e}") from e
+
+
 def model_objects(
     path: str | Path, keys: tuple[str, ...] | None = None, given: dict[str, Any] | None = None
 ) -> dict[str, Any]:
@@ -374,13 +392,8 @@ def model_objects(
     None), under the ``custom_objects`` already ``given`` (those items are not read). Raises
     ValueError naming an item that names anything else, and for a file that is no SB3 model."""
     given = given or {}
-    try:
-        with zipfile.ZipFile(path) as z:
-            data = json.loads(z.read("data"))
-    except (OSError, zipfile.BadZipFile, KeyError, json.JSONDecodeError) as e:
-        raise ValueError(f"{str(path)!r} is no SB3 model file: {e}") from e
     objects: dict[str, Any] = {}
-    for key, item in data.items():
+    for key, item in model_data(path).items():
         if isinstance(item, dict) and ":serialized:" in item:
             wanted = key not in REBUILT_ITEMS and key not in given and (keys is None or key in keys)
             objects[key] = _read(base64.b64decode(item[":serialized:"]), key) if wanted else None
@@ -398,16 +411,19 @@ def load_replay_buffer(model: Any, path: str | Path) -> None:
     """``model.load_replay_buffer(path)`` with the pickle read by :class:`Unpickler`."""
     from stable_baselines3.common.buffers import ReplayBuffer
 
-    buffer = _read_file(path, "replay buffer")
-    if not isinstance(buffer, ReplayBuffer):
-        raise ValueError(f"{str(path)!r} holds a {type(buffer).__name__}, not a replay buffer")
+    buffer = _read_file(path, ReplayBuffer, "a replay buffer")
     buffer.device = model.device  # as SB3's load_replay_buffer does
     model.replay_buffer = buffer
 
 
-def _read_file(path: Any, what: str) -> Any:
+def _read_file(path: Any, kind: type, what: str) -> Any:
+    """The pickle file (or open file) ``path`` read by :class:`Unpickler`, refused unless it holds a
+    ``kind`` (``what``, in the error)."""
     raw = path.read() if hasattr(path, "read") else Path(path).read_bytes()
-    return _read(raw, f"{what} {str(path)!r}")
+    obj = _read(raw, f"{what} {str(path)!r}")
+    if not isinstance(obj, kind):
+        raise ValueError(f"{str(path)!r} holds a {type(obj).__name__}, not {what}")
+    return obj
 
 
 @contextmanager
@@ -417,6 +433,7 @@ def sb3_reads_safely() -> Iterator[None]:
     ``load_replay_buffer`` and ``VecNormalize.load`` read their files with :class:`Unpickler`,
     for code of others that calls them (rl_zoo3). Put back on exit."""
     from stable_baselines3.common import base_class, off_policy_algorithm
+    from stable_baselines3.common.buffers import ReplayBuffer
     from stable_baselines3.common.vec_env import VecNormalize
 
     load_zip, load_pkl = base_class.load_from_zip_file, off_policy_algorithm.load_from_pkl
@@ -430,12 +447,10 @@ def sb3_reads_safely() -> Iterator[None]:
         return load_zip(load_path, load_data=load_data, custom_objects=custom_objects, **kw)
 
     def load_from_pkl(path: Any, verbose: int = 0) -> Any:
-        return _read_file(path, "replay buffer")
+        return _read_file(path, ReplayBuffer, "a replay buffer")
 
     def load_vec_normalize(load_path: str, venv: Any) -> VecNormalize:
-        stats = _read_file(load_path, "VecNormalize statistics")
-        if not isinstance(stats, VecNormalize):
-            raise ValueError(f"{load_path!r} holds a {type(stats).__name__}, not VecNormalize statistics")
+        stats = _read_file(load_path, VecNormalize, "VecNormalize statistics")
         stats.set_venv(venv)
         return stats
 

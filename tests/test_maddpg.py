@@ -196,6 +196,9 @@ def test_learn_and_save_load_contract(tmp_path, joint, make):
     assert loaded.policy.share_actor == model.policy.share_actor
     if isinstance(model, MADDPG):
         assert (loaded.twin_critics, loaded.share_actor) == (model.twin_critics, model.share_actor)
+        with open(tmp_path / "m.zip", "rb") as f:  # as SB3 finds a file: ".zip" added, or an open file
+            for source in (tmp_path / "m", str(tmp_path / "m"), f):
+                assert params_equal(model, MADDPG.load(source, env=joint))
         loaded.load_replay_buffer(tmp_path / "buffer.pkl")
         assert isinstance(loaded.replay_buffer, MultiAgentReplayBuffer)
         assert np.array_equal(loaded.replay_buffer.agent_rewards, model.replay_buffer.agent_rewards)

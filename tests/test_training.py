@@ -211,6 +211,10 @@ def test_a_model_and_its_replay_buffer_load_without_running_code_from_them(tmp_p
             loaded.load_replay_buffer(tmp_path / "touch.pkl")
         with pytest.raises(ValueError, match=r"VecNormalize statistics .*touch.pkl.*: posix.system is not"):
             VecNormalize.load(tmp_path / "touch.pkl", make_view("selfplay"))
+        with pytest.raises(ValueError, match="holds a dict, not a replay buffer"):
+            loaded.load_replay_buffer(tmp_path / "dict.pkl")
+        with pytest.raises(ValueError, match="holds a dict, not VecNormalize statistics"):
+            VecNormalize.load(tmp_path / "dict.pkl", make_view("selfplay"))
         stats = VecNormalize.load(tmp_path / "vecnormalize.pkl", make_view("selfplay"))
         assert isinstance(stats, VecNormalize) and stats.obs_rms.mean.shape == (24,)
         assert isinstance(

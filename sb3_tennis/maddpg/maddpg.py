@@ -317,20 +317,13 @@ class MADDPG(TD3):
         """SB3's ``load``, refusing files that another algorithm saved (told by their policy class),
         with every pickled item of the file read by :mod:`sb3_tennis.safeload`'s reader (given
         ``custom_objects`` take precedence): nothing in the file runs."""
-        from stable_baselines3.common.save_util import load_from_zip_file
+        from sb3_tennis.safeload import model_data, model_objects
 
-        from sb3_tennis.safeload import model_objects
-
-        try:
-            objects = model_objects(path, given=kwargs.pop("custom_objects", None))
-            data, _, _ = load_from_zip_file(path, device="cpu", custom_objects=objects, load_data=True)
-        except Exception as e:
-            raise ValueError(f"cannot read a model from {str(path)!r}: {e}") from e
-        policy_class = (data or {}).get("policy_class")
-        if (
-            not (isinstance(policy_class, type) and issubclass(policy_class, MADDPGPolicy))
-            or "n_agents" not in data
-        ):
+        objects = model_objects(path, given=kwargs.pop("custom_objects", None))
+        policy_class = objects.get("policy_class")
+        if not (
+            isinstance(policy_class, type) and issubclass(policy_class, MADDPGPolicy)
+        ) or "n_agents" not in model_data(path):
             name = getattr(policy_class, "__name__", policy_class)
             raise ValueError(
                 f"{str(path)!r} was not saved by MADDPG (its policy is {name}); "
