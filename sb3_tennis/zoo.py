@@ -32,8 +32,8 @@ adds, for the duration of the command:
 - **files read without running code**: rl_zoo3 reads a run's ``config.yml`` and ``args.yml`` with
   ``yaml.UnsafeLoader`` and its model with SB3's ``load`` (pickles); here the YAML files are read by
   :class:`ZooYamlLoader` (safe YAML and rl_zoo3's ``OrderedDict``), ``config.yml``'s strings that
-  rl_zoo3 would ``eval`` or import (``normalize``, wrappers, callbacks) are checked first
-  (:func:`get_saved_hyperparams`), and the model, replay buffer and VecNormalize files are read by
+  rl_zoo3 would ``eval`` or import (``normalize``, wrappers, callbacks) are checked, in the one read
+  that gives rl_zoo3 its hyperparameters (:func:`get_saved_hyperparams`), and the model, replay buffer and VecNormalize files are read by
   :mod:`sb3_tennis.safeload`, so a run folder of someone else's can be enjoyed.
 - ``--conf-file`` defaults to the project's ``zoo_configs/<algo>.yml`` for the Tennis env ids; an
   algorithm without one there (``--algo sac``) needs ``--conf-file``, rather than training on
@@ -101,34 +101,51 @@ def _ordered_dict(loader: yaml.SafeLoader, node: yaml.Node) -> dict[Any, Any]:
 ZooYamlLoader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict", _ordered_dict)
 
 
-_RL_ZOO3_SAVED_HYPERPARAMS = rl_zoo3.utils.get_saved_hyperparams
-
-
-def get_saved_hyperparams(stats_path: str, norm_reward: bool = False, test_mode: bool = False) -> Any:
-    """rl_zoo3's, on a run's ``config.yml`` checked first, since rl_zoo3 ``eval``s its ``normalize``
+def get_saved_hyperparams(
+    stats_path: str, norm_reward: bool = False, test_mode: bool = False
+) -> tuple[dict[str, Any], str | None]:
+    """rl_zoo3's (the same hyperparameters and ``normalize_kwargs``), with a run's ``config.yml``
+    read once as safe YAML and checked before it is used, where rl_zoo3 ``eval``s its ``normalize``
     string and imports the modules its ``env_wrapper``, ``vec_env_wrapper`` and ``callback`` name:
     ``normalize`` must be a bool, a mapping or a string :func:`sb3_tennis.config.parse_expression`
     reads as one, and the classes named those a config may name (``vec_env_wrapper`` none)."""
+    if not os.path.isdir(stats_path):
+        return {}, None
     config = Path(stats_path) / "config.yml"
-    if config.is_file():
-        saved = yaml.load(config.read_text(), Loader=ZooYamlLoader) or {}
+    if not config.is_file():
+        hyperparams: dict[str, Any] = {"normalize": (Path(stats_path) / "obs_rms.pkl").is_file()}
+    else:
+        hyperparams = yaml.load(config.read_text(), Loader=ZooYamlLoader) or {}
         try:
-            if not isinstance(saved, dict):
-                raise ValueError(f"expected a mapping of hyperparameters, got {type(saved).__name__}")
-            normalize = saved.get("normalize", False)
+            if not isinstance(hyperparams, dict):
+                raise ValueError(f"expected a mapping of hyperparameters, got {type(hyperparams).__name__}")
+            normalize = hyperparams.setdefault("normalize", False)
             try:
                 parsed = parse_expression(normalize) if isinstance(normalize, str) else normalize
             except ValueError as e:
                 raise ValueError(f"normalize: {e}") from e
             if not isinstance(parsed, (bool, dict)):
                 raise ValueError(f"normalize: {normalize!r} is not a bool or a mapping")
-            if saved.get("vec_env_wrapper") is not None:
+            if hyperparams.get("vec_env_wrapper") is not None:
                 raise ValueError("vec_env_wrapper: not a key of this project's entries")
             for key in ("env_wrapper", "callback"):
-                named_objects(saved.get(key), key)  # a name outside the trusted packages: refused, unimported
+                named_objects(
+                    hyperparams.get(key), key
+                )  # a name outside the trusted packages: refused, unimported
         except ValueError as e:
             raise ValueError(f"{config}: {e}") from e
-    return _RL_ZOO3_SAVED_HYPERPARAMS(stats_path, norm_reward, test_mode)
+    normalize = hyperparams["normalize"]
+    if normalize:  # as rl_zoo3 reads it
+        if isinstance(normalize, str):
+            hyperparams["normalize_kwargs"] = {
+                **parse_expression(normalize),
+                **({"norm_reward": norm_reward} if test_mode else {}),
+            }
+        elif isinstance(normalize, dict):
+            hyperparams["normalize_kwargs"] = normalize
+        else:
+            hyperparams["normalize_kwargs"] = {"norm_obs": normalize, "norm_reward": norm_reward}
+    return hyperparams, stats_path
 
 
 @contextlib.contextmanager

@@ -399,6 +399,28 @@ def test_enjoy_reads_a_run_folder_without_running_code_from_it(tmp_path):
     assert "Episode Reward:" in out.getvalue()
 
 
+@pytest.mark.parametrize("test_mode", [False, True])
+@pytest.mark.parametrize(
+    "normalize", [None, "no config.yml", "obs_rms.pkl", False, True, "dict(norm_obs=True, norm_reward=False)",
+                  {"norm_obs": True, "gamma": 0.9}],
+)  # fmt: skip
+def test_saved_hyperparams_are_rl_zoo3s_own_read_once_without_eval(tmp_path, normalize, test_mode):
+    from collections import OrderedDict
+
+    run = tmp_path / "run"
+    run.mkdir()
+    if normalize == "obs_rms.pkl":  # a folder without config.yml: normalized when it holds obs_rms.pkl
+        (run / "obs_rms.pkl").write_bytes(b"")
+    elif normalize != "no config.yml":  # as rl_zoo3 writes it: an OrderedDict, dumped with its tag
+        saved = OrderedDict([("n_timesteps", 1000), ("policy", "MlpPolicy")])
+        if normalize is not None:
+            saved["normalize"] = normalize
+        (run / "config.yml").write_text(yaml.dump(saved))
+    for path in (str(run), str(tmp_path / "none")):
+        ours = zoo.get_saved_hyperparams(path, norm_reward=True, test_mode=test_mode)
+        assert ours == rl_zoo3.utils.get_saved_hyperparams(path, norm_reward=True, test_mode=test_mode)
+
+
 @pytest.mark.parametrize(
     "flag, full", [("--conf", "--conf-file"), ("--n-env", "--n-envs"), ("--al", "--algo")]
 )
