@@ -88,7 +88,8 @@ def parse_expression(text: str) -> Any:
 # the packages a config may import a class from; and the project's own benchmarks/ (its callbacks)
 TRUSTED_PACKAGES = ("sb3_tennis", "stable_baselines3", "sb3_contrib", "rl_zoo3", "gymnasium", "pettingzoo")
 # modules of the trusted packages whose import runs a command (top-level code that parses the
-# program's arguments, downloads, starts processes): never imported for a config
+# program's arguments, downloads, starts processes): never imported for a config. tests/test_training.py
+# scans the installed packages for such modules and fails on one missing here.
 COMMAND_MODULES = ("rl_zoo3.benchmark",)
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 

@@ -33,8 +33,9 @@ adds, for the duration of the command:
   ``yaml.UnsafeLoader`` and its model with SB3's ``load`` (pickles); here the YAML files are read by
   :class:`ZooYamlLoader` (safe YAML and rl_zoo3's ``OrderedDict``), ``config.yml``'s strings that
   rl_zoo3 would ``eval`` or import (``normalize``, wrappers, callbacks) are checked, in the one read
-  that gives rl_zoo3 its hyperparameters (:func:`get_saved_hyperparams`), and the model, replay buffer and VecNormalize files are read by
-  :mod:`sb3_tennis.safeload`, so a run folder of someone else's can be enjoyed.
+  that gives rl_zoo3 its hyperparameters (:func:`get_saved_hyperparams`), and the model, replay
+  buffer and VecNormalize files are read by :mod:`sb3_tennis.safeload`, so a run folder of someone
+  else's can be enjoyed.
 - ``--conf-file`` defaults to the project's ``zoo_configs/<algo>.yml`` for the Tennis env ids; an
   algorithm without one there (``--algo sac``) needs ``--conf-file``, rather than training on
   rl_zoo3's own defaults for that algorithm.

@@ -557,6 +557,65 @@ def test_configs_name_classes_of_the_right_kind_only(tmp_path, monkeypatch, key,
     assert not (tmp_path / "pwned").exists() and not (tmp_path / "run").exists()
 
 
+RUNS_A_COMMAND = {"parse_args", "parse_known_args", "system", "call", "check_call", "check_output", "run",
+                  "Popen", "main", "download_from_hub", "urlretrieve"}  # fmt: skip
+
+
+def top_level_calls(body: list) -> set[str]:
+    """The calls a module's import makes (outside functions, classes and its ``__main__`` guard)."""
+    import ast
+
+    calls = set()
+    for node in body:
+        if isinstance(
+            node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef, ast.Import, ast.ImportFrom)
+        ):
+            continue
+        if isinstance(node, ast.If) and ast.unparse(node.test).replace("'", '"') == '__name__ == "__main__"':
+            calls |= top_level_calls(node.orelse)
+            continue
+        blocks = [
+            getattr(node, k)
+            for k in ("body", "orelse", "finalbody")
+            if isinstance(getattr(node, k, None), list)
+        ]
+        blocks += [handler.body for handler in getattr(node, "handlers", [])]
+        if blocks:  # a compound statement: its header, then its blocks
+            heads = [getattr(node, k) for k in ("test", "iter") if getattr(node, k, None) is not None]
+            heads += [item.context_expr for item in getattr(node, "items", [])]
+        else:
+            heads = [node]
+        calls |= {ast.unparse(n.func) for head in heads for n in ast.walk(head) if isinstance(n, ast.Call)}
+        for block in blocks:
+            calls |= top_level_calls(block)
+    return calls
+
+
+def test_every_module_of_the_trusted_packages_that_runs_a_command_on_import_is_never_imported():
+    """COMMAND_MODULES is checked against the installed packages: a module whose import parses the
+    program's arguments, starts a process or downloads is in it (and so refused by ``distrust``)."""
+    import ast
+    import importlib.util
+    from pathlib import Path
+
+    from sb3_tennis.config import COMMAND_MODULES, TRUSTED_PACKAGES, distrust
+
+    source = "import x\nif __name__ == '__main__':\n    main()\ndef f():\n    run()\n"
+    source += "with open(a):\n    p.parse_args()\n"
+    assert top_level_calls(ast.parse(source).body) == {"open", "p.parse_args"}
+    commands = set()
+    for package in TRUSTED_PACKAGES:
+        root = Path(importlib.util.find_spec(package).origin).parent
+        for file in root.rglob("*.py"):
+            calls = top_level_calls(ast.parse(file.read_text(encoding="utf-8")).body)
+            if any(call.rpartition(".")[2] in RUNS_A_COMMAND for call in calls):
+                commands.add(".".join(file.relative_to(root.parent).with_suffix("").parts))
+    assert commands == set(COMMAND_MODULES)  # rl_zoo3.benchmark today; a new one fails here
+    assert all(
+        distrust(module) == "is a command of its package, which its import would run" for module in commands
+    )
+
+
 def test_an_env_wrapper_with_bad_arguments_is_named_before_anything_is_written(tmp_path):
     wrapper = [{"gymnasium.wrappers.TimeLimit": {"max_steps": 50}}]  # its argument: max_episode_steps
     config = tiny_config(tmp_path, env_wrapper=wrapper)
