@@ -116,7 +116,7 @@ def get_saved_hyperparams(
     if not config.is_file():
         hyperparams: dict[str, Any] = {"normalize": (Path(stats_path) / "obs_rms.pkl").is_file()}
     else:
-        hyperparams = yaml.load(config.read_text(), Loader=ZooYamlLoader) or {}
+        hyperparams = yaml.load(config.read_text(), Loader=ZooYamlLoader)
         try:
             if not isinstance(hyperparams, dict):
                 raise ValueError(f"expected a mapping of hyperparameters, got {type(hyperparams).__name__}")
@@ -125,8 +125,8 @@ def get_saved_hyperparams(
                 parsed = parse_expression(normalize) if isinstance(normalize, str) else normalize
             except ValueError as e:
                 raise ValueError(f"normalize: {e}") from e
-            if not isinstance(parsed, (bool, dict)):
-                raise ValueError(f"normalize: {normalize!r} is not a bool or a mapping")
+            if not (isinstance(normalize, bool) or isinstance(parsed, dict)):
+                raise ValueError(f"normalize: {normalize!r} is not a bool, a mapping or a string of one")
             if hyperparams.get("vec_env_wrapper") is not None:
                 raise ValueError("vec_env_wrapper: not a key of this project's entries")
             for key in ("env_wrapper", "callback"):

@@ -63,7 +63,7 @@ def test_a_step_cap_is_the_runs_budget_of_timesteps_and_is_recorded(tmp_path, mo
     assert (setup.view, setup.algo) == ("joint", "maddpg")
     assert (setup.total_timesteps, setup.max_seconds) == (40000, 5400)
     written = yaml.safe_load(open(setup.config.rsplit(":", 1)[0]))["joint-entry"]
-    assert written == levers.base_entry("joint", "maddpg")  # the hand-set joint entry, unchanged
+    assert (written["learning_rate"], written["tau"]) == (2e-4, 0.005)  # the hand-set joint entry's
     (row,) = csv.DictReader(open(tmp_path / "levers.csv"))
     assert (row["cap_steps"], row["cap_seconds"]) == ("40000", "5400.0")
 

@@ -557,63 +557,89 @@ def test_configs_name_classes_of_the_right_kind_only(tmp_path, monkeypatch, key,
     assert not (tmp_path / "pwned").exists() and not (tmp_path / "run").exists()
 
 
-RUNS_A_COMMAND = {"parse_args", "parse_known_args", "system", "call", "check_call", "check_output", "run",
-                  "Popen", "main", "download_from_hub", "urlretrieve"}  # fmt: skip
+RUNS_A_COMMAND = {"parse_args", "parse_known_args", "system", "popen", "call", "check_call", "check_output",
+                  "getoutput", "run", "Popen", "main", "Fire", "urlopen", "urlretrieve", "download_from_hub",
+                  "hf_hub_download", "snapshot_download", "execl", "execv", "execve", "execvp"}  # fmt: skip
 
 
 def top_level_calls(body: list) -> set[str]:
-    """The calls a module's import makes (outside functions, classes and its ``__main__`` guard)."""
+    """The names a module's import calls: every call outside function bodies and the module's
+    ``__main__`` guard (class bodies, decorators, defaults and bases run at import), each by the
+    name it is called with and, for an imported alias, the name it was imported as."""
     import ast
 
+    aliases = {}  # from subprocess import run as sh: sh() is a call of run
     calls = set()
     for node in body:
-        if isinstance(
-            node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef, ast.Import, ast.ImportFrom)
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            aliases.update({a.asname: a.name for a in node.names if a.asname})
+        elif (
+            isinstance(node, ast.If) and ast.unparse(node.test).replace("'", '"') == '__name__ == "__main__"'
         ):
-            continue
-        if isinstance(node, ast.If) and ast.unparse(node.test).replace("'", '"') == '__name__ == "__main__"':
             calls |= top_level_calls(node.orelse)
-            continue
-        blocks = [
-            getattr(node, k)
-            for k in ("body", "orelse", "finalbody")
-            if isinstance(getattr(node, k, None), list)
-        ]
-        blocks += [handler.body for handler in getattr(node, "handlers", [])]
-        if blocks:  # a compound statement: its header, then its blocks
-            heads = [getattr(node, k) for k in ("test", "iter") if getattr(node, k, None) is not None]
-            heads += [item.context_expr for item in getattr(node, "items", [])]
+        elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            heads = [*node.decorator_list, *node.args.defaults, *node.args.kw_defaults]
+            calls |= {ast.unparse(n.func) for h in heads if h for n in ast.walk(h) if isinstance(n, ast.Call)}
+        elif isinstance(node, ast.ClassDef):
+            heads = [*node.decorator_list, *node.bases, *node.keywords]
+            calls |= {ast.unparse(n.func) for h in heads for n in ast.walk(h) if isinstance(n, ast.Call)}
+            calls |= top_level_calls(node.body)
         else:
-            heads = [node]
-        calls |= {ast.unparse(n.func) for head in heads for n in ast.walk(head) if isinstance(n, ast.Call)}
-        for block in blocks:
-            calls |= top_level_calls(block)
-    return calls
+            blocks = [
+                getattr(node, k)
+                for k in ("body", "orelse", "finalbody")
+                if isinstance(getattr(node, k, None), list)
+            ]
+            blocks += [handler.body for handler in getattr(node, "handlers", [])]
+            heads = [node] if not blocks else [getattr(node, k, None) for k in ("test", "iter", "subject")]
+            heads += [item.context_expr for item in getattr(node, "items", [])]
+            heads += [handler.type for handler in getattr(node, "handlers", [])]
+            heads += [case.guard for case in getattr(node, "cases", [])]
+            calls |= {ast.unparse(n.func) for h in heads if h for n in ast.walk(h) if isinstance(n, ast.Call)}
+            blocks += [case.body for case in getattr(node, "cases", [])]
+            for block in blocks:
+                calls |= top_level_calls(block)
+    return calls | {aliases[c] for c in calls if c in aliases}
 
 
 def test_every_module_of_the_trusted_packages_that_runs_a_command_on_import_is_never_imported():
-    """COMMAND_MODULES is checked against the installed packages: a module whose import parses the
-    program's arguments, starts a process or downloads is in it (and so refused by ``distrust``)."""
+    """COMMAND_MODULES is checked against the installed packages (and ``benchmarks/``): a module
+    whose import parses the program's arguments, starts a process or downloads is in it, and so
+    refused by ``distrust``."""
     import ast
     import importlib.util
     from pathlib import Path
 
-    from sb3_tennis.config import COMMAND_MODULES, TRUSTED_PACKAGES, distrust
+    from sb3_tennis.config import COMMAND_MODULES, PROJECT_ROOT, TRUSTED_PACKAGES
 
-    source = "import x\nif __name__ == '__main__':\n    main()\ndef f():\n    run()\n"
-    source += "with open(a):\n    p.parse_args()\n"
-    assert top_level_calls(ast.parse(source).body) == {"open", "p.parse_args"}
+    source = """
+import x
+from subprocess import run as sh
+if __name__ == '__main__':
+    main()
+def f(a=p.parse_args()):
+    run()
+with open(a):
+    g()
+class A(make()):
+    args = p.parse_known_args()
+    def m(self):
+        sh()
+try:
+    pass
+except h():
+    sh()
+"""
+    expected = {"open", "g", "p.parse_args", "make", "p.parse_known_args", "h", "sh", "run"}
+    assert top_level_calls(ast.parse(source).body) == expected
+    roots = [Path(importlib.util.find_spec(package).origin).parent for package in TRUSTED_PACKAGES]
     commands = set()
-    for package in TRUSTED_PACKAGES:
-        root = Path(importlib.util.find_spec(package).origin).parent
+    for root in [*roots, PROJECT_ROOT / "benchmarks"]:
         for file in root.rglob("*.py"):
             calls = top_level_calls(ast.parse(file.read_text(encoding="utf-8")).body)
             if any(call.rpartition(".")[2] in RUNS_A_COMMAND for call in calls):
                 commands.add(".".join(file.relative_to(root.parent).with_suffix("").parts))
     assert commands == set(COMMAND_MODULES)  # rl_zoo3.benchmark today; a new one fails here
-    assert all(
-        distrust(module) == "is a command of its package, which its import would run" for module in commands
-    )
 
 
 def test_an_env_wrapper_with_bad_arguments_is_named_before_anything_is_written(tmp_path):

@@ -422,6 +422,21 @@ def test_saved_hyperparams_are_rl_zoo3s_own_read_once_without_eval(tmp_path, nor
 
 
 @pytest.mark.parametrize(
+    "text, message",
+    [
+        ("", "expected a mapping of hyperparameters, got NoneType"),
+        ("[1]", "expected a mapping of hyperparameters, got list"),
+        ("normalize: 'True'", "normalize: 'True' is not a bool, a mapping or a string of one"),
+        ("normalize: 5", "normalize: 5 is not a bool, a mapping or a string of one"),
+    ],
+)
+def test_a_saved_config_that_rl_zoo3_could_not_use_is_refused_naming_it(tmp_path, text, message):
+    (tmp_path / "config.yml").write_text(text)
+    with pytest.raises(ValueError, match=f"config.yml: {message}"):
+        zoo.get_saved_hyperparams(str(tmp_path))
+
+
+@pytest.mark.parametrize(
     "flag, full", [("--conf", "--conf-file"), ("--n-env", "--n-envs"), ("--al", "--algo")]
 )
 def test_an_abbreviated_option_this_entry_point_reads_is_refused(flag, full):
