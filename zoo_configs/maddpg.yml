@@ -37,8 +37,10 @@ sb3_tennis/TennisJoint-v0:
 # Study joint-maddpg-entry's best trial, 5 (TPE's first; 6 complete trials, seeds 100-101): the
 # joint entry above with lr 8.7e-5, tau 2.7e-3 and the noise's sigma 0.034; a value of 30,477 mean
 # court steps to solve (both seeds, at 30,093 and 30,861) against the entry's 63,541 (one seed).
-# On seeds 0-3, which the study never saw (levers.py study-maddpg-trial5, 15 minutes a seed): seeds
-# 2 and 3 solved (33,150 and 24,540 court steps), 0 and 1 not (docs/tuning.md).
+# On seeds 0-3, which the study never saw, side by side with the entry above under the same cap
+# (levers.py study-maddpg-trial5 and joint-entry, 40,000 court steps): each solved 2 of 4 (this one
+# seeds 2 and 3, at 33,150 and 24,540 court steps; the entry seeds 0 and 3, at 27,036 and 24,318),
+# indistinguishable (IQM 36.6k against 33.5k, overlapping intervals; docs/tuning.md), so not promoted.
 study-trial5:
   n_timesteps: !!float 2e6
   policy: MlpPolicy
