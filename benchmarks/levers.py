@@ -47,6 +47,7 @@ COLUMNS = (
     "variant", "seed", "solved_at", "episodes", "env_steps", "timesteps", "gradient_steps", "wall_clock",
     "best_mean", "stopped_by", "cap_episodes", "cap_seconds", "machine", "resumes", "cap_steps",
 )  # fmt: skip
+NO_STEP_CAP = 10**8  # the timesteps of a run without --cap-steps: its other caps stop it
 COURSE_NOISE = {"noise_type": "course-ou", "sigma": 0.1, "theta": 0.15}
 
 
@@ -225,7 +226,11 @@ def run_variant(
     folder.mkdir(parents=True, exist_ok=True)
     resumes_txt = folder / "resumes.txt"
     resumes = int(resumes_txt.read_text()) if resumes_txt.exists() else 0
-    caps = {"total_timesteps": cap_steps or 10**8, "max_episodes": cap_episodes, "max_seconds": cap_seconds}
+    caps = {
+        "total_timesteps": cap_steps or NO_STEP_CAP,
+        "max_episodes": cap_episodes,
+        "max_seconds": cap_seconds,
+    }
     run = Run(folder)
     summary = run.summary()  # finished, and killed before its row: the row, nothing to train
     if summary is not None:
@@ -254,7 +259,7 @@ def run_variant(
         summary = train(setup, out=folder, overwrite=True, progress_bar=False, verbose=0)
     row = {"variant": name, "seed": seed, **{k: summary.get(k) for k in COLUMNS[2:-2]}}
     row.update(cap_episodes=cap_episodes, cap_seconds=cap_seconds, resumes=resumes)
-    row.update(cap_steps=cap_steps if cap_steps not in (None, 10**8) else "")
+    row.update(cap_steps=cap_steps if cap_steps not in (None, NO_STEP_CAP) else "")
     append_row(out / "levers.csv", row)
     return row
 

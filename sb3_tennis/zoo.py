@@ -115,6 +115,7 @@ def get_saved_hyperparams(
     config = Path(stats_path) / "config.yml"
     if not config.is_file():
         hyperparams: dict[str, Any] = {"normalize": (Path(stats_path) / "obs_rms.pkl").is_file()}
+        parsed = hyperparams["normalize"]
     else:
         hyperparams = yaml.load(config.read_text(), Loader=ZooYamlLoader)
         try:
@@ -129,17 +130,16 @@ def get_saved_hyperparams(
                 raise ValueError(f"normalize: {normalize!r} is not a bool, a mapping or a string of one")
             if hyperparams.get("vec_env_wrapper") is not None:
                 raise ValueError("vec_env_wrapper: not a key of this project's entries")
+            # a name outside the trusted packages: refused, unimported
             for key in ("env_wrapper", "callback"):
-                named_objects(
-                    hyperparams.get(key), key
-                )  # a name outside the trusted packages: refused, unimported
+                named_objects(hyperparams.get(key), key)
         except ValueError as e:
             raise ValueError(f"{config}: {e}") from e
     normalize = hyperparams["normalize"]
-    if normalize:  # as rl_zoo3 reads it
+    if normalize:  # as rl_zoo3 reads it (the string as parsed above, never evaluated)
         if isinstance(normalize, str):
             hyperparams["normalize_kwargs"] = {
-                **parse_expression(normalize),
+                **parsed,
                 **({"norm_reward": norm_reward} if test_mode else {}),
             }
         elif isinstance(normalize, dict):
