@@ -4,6 +4,7 @@
     python benchmarks/levers.py utd4-1court --seed 0          # one variant, one seed
     python benchmarks/levers.py --report                      # the ablation table of every run so far
     python benchmarks/levers.py --rank course-episode200-tau005 course-episode200-tau005-decay40k
+    python benchmarks/levers.py --power course-episode200-tau005   # seeds needed to tell 1.5x apart
 
 A variant is the base entry (``zoo_configs/ddpg.yml``, the shared view's) with some keys replaced
 (``VARIANTS``; ``view``, ``algo`` and ``obs`` pick the setup, default shared, ddpg and local, and
@@ -340,6 +341,18 @@ def table(rows: list[dict[str, str]]) -> str:
     return header + "".join(lines)
 
 
+def distinct_runs(rows: list[dict[str, str]], variants: list[str]) -> dict[tuple, dict[str, str]]:
+    """The runs of ``variants``, a run that another machine reproduced (the same seed, episodes and
+    steps) once, the first."""
+    unique: dict[tuple, dict[str, str]] = {}
+    for r in rows:
+        if r["variant"] in variants:
+            unique.setdefault(
+                (r["variant"], r["seed"], r["solved_at"], r["env_steps"], r.get("gradient_steps")), r
+            )
+    return unique
+
+
 def rank(rows: list[dict[str, str]], variants: list[str], reps: int | None = None) -> str:
     """The comparison's ranking (``benchmarks.stats``: rliable's IQM of court steps to solve with
     bootstrap intervals, the probability of improvement) of the given variants' runs; a run that
@@ -352,11 +365,7 @@ def rank(rows: list[dict[str, str]], variants: list[str], reps: int | None = Non
     if len(variants) < 2 or missing:
         without = f" ({', '.join(missing)}: no runs in levers.csv)" if missing else ""
         raise ValueError(f"--rank takes two or more variants with runs; got {variants}{without}")
-    same_run = lambda r: (r["variant"], r["seed"], r["solved_at"], r["env_steps"], r.get("gradient_steps"))  # noqa: E731
-    unique = {}
-    for r in rows:  # a run reproduced elsewhere: once, the first
-        if r["variant"] in variants:
-            unique.setdefault(same_run(r), r)
+    unique = distinct_runs(rows, variants)
     by_cpu = len({cpu(r) for r in unique.values()}) > 1
     setup = lambda r: f"{r['variant']} ({cpu(r) or 'not recorded'})" if by_cpu else r["variant"]  # noqa: E731
     runs = [
@@ -370,6 +379,24 @@ def rank(rows: list[dict[str, str]], variants: list[str], reps: int | None = Non
     ]
     order = list(dict.fromkeys(setup(r) for v in variants for r in unique.values() if r["variant"] == v))
     return stats.markdown(stats.ranking(runs, order, reps))
+
+
+def power(rows: list[dict[str, str]], variant: str, ratio: float) -> str:
+    """``benchmarks.stats.power``'s table for the distinct runs of ``variant`` (the runs of every
+    CPU pooled: each is a sample of one training): how many seeds a side
+    a comparison needs to tell an entry ``ratio`` times faster from it."""
+    from benchmarks import stats
+
+    unique = distinct_runs(rows, [variant])
+    unsolved = sum(not r["solved_at"] for r in unique.values())
+    if len(unique) < 2 or unsolved:
+        raise ValueError(
+            f"--power takes a variant with 2 or more runs, all solved; {variant} has {len(unique)} "
+            f"in levers.csv, {unsolved} of them unsolved"
+        )
+    steps = [float(r["env_steps"]) for r in unique.values()]
+    head = f"{variant}: {len(steps)} runs, court steps to solve {min(steps):,.0f} to {max(steps):,.0f}\n\n"
+    return head + stats.power_markdown(steps, ratio)
 
 
 def check_arguments(args: argparse.Namespace) -> None:
@@ -399,6 +426,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--cap-episodes", type=int, default=SEED_REPORT_EPISODES)
     parser.add_argument("--cap-seconds", type=float, default=900)
     parser.add_argument("--cap-steps", type=int, default=None, help="stop after this many timesteps")
+    parser.add_argument(
+        "--power",
+        action="store_true",
+        help="how many seeds a side tell an entry --ratio times faster than each variant given",
+    )
+    parser.add_argument("--ratio", type=float, default=1.5, help="the speed-up of --power (default 1.5)")
     parser.add_argument("--list", action="store_true")
     parser.add_argument("--report", action="store_true")
     parser.add_argument(
@@ -407,10 +440,12 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     args.variants, args.seed = list(dict.fromkeys(args.variants)), list(dict.fromkeys(args.seed))
     csv_path = Path(args.out, "levers.csv")
-    if (args.report or args.rank) and not csv_path.is_file():
+    if (args.report or args.rank or args.power) and not csv_path.is_file():
         parser.error(f"no levers.csv in --out {args.out}: no run recorded there yet")
     if not (args.list or args.report or args.rank or args.variants):
         parser.error("name the variants to run (--list shows them), or give --list, --report or --rank")
+    if args.power and not (args.variants and args.ratio > 1):
+        parser.error(f"--power takes the variants to measure and a --ratio above 1 (got {args.ratio:g})")
     if args.list:
         for name, overrides in VARIANTS.items():
             print(f"{name:26} {overrides}")
@@ -418,9 +453,13 @@ def main(argv: list[str] | None = None) -> None:
     if args.report:
         print(table(read_csv(csv_path)), end="")
         return
-    if args.rank:
+    if args.rank or args.power:
         try:
-            print(rank(read_csv(csv_path), args.variants), end="")
+            rows = read_csv(csv_path)
+            if args.rank:
+                print(rank(rows, args.variants), end="")
+            else:
+                print("\n".join(power(rows, v, args.ratio) for v in args.variants), end="")
         except ValueError as e:
             sys.exit(f"error: {e}")
         return

@@ -178,6 +178,52 @@ def ranking(rows: Sequence[dict[str, Any]], order: Sequence[str], reps: int | No
     }
 
 
+POWER_RUNS = (2, 4, 5, 10, 20)  # seeds a side in ``power``'s table
+POWER_SIMS = 4_000
+
+
+def power(
+    steps: Sequence[float], ratio: float, runs: int, sims: int = POWER_SIMS, seed: int = 0
+) -> dict[str, float]:
+    """How well ``runs`` seeds a side tell an entry ``ratio`` times faster from one whose court steps
+    to solve are ``steps`` (solved runs), by resampling them: ``power``, the fraction of simulated
+    comparisons in which the exact Mann-Whitney test (two-sided, under ``ALPHA``) finds the faster
+    entry faster, and ``false_speedup``, the fraction in which an entry no faster (a second sample
+    of ``steps``) shows a mean ``ratio`` times below the first's, as a study's value (the mean over
+    its seeds) would."""
+    from scipy import stats as scipy_stats
+
+    steps = np.asarray(steps, dtype=float)
+    if steps.ndim != 1 or len(steps) < 2 or not np.all(steps > 0):
+        raise ValueError(f"power needs 2 or more positive court steps to solve, got {steps.tolist()}")
+    if not ratio > 1:
+        raise ValueError(f"ratio {ratio}: expected a speed-up above 1")
+    if runs < 2:
+        raise ValueError(f"runs {runs}: expected 2 or more seeds a side")
+    rng = np.random.default_rng(seed)
+    base, other, faster = (rng.choice(steps, size=(sims, runs)) for _ in range(3))
+    faster /= ratio  # ties within a side (a run drawn twice) leave U as it is
+    test = scipy_stats.mannwhitneyu(faster, base, axis=1, method="exact")
+    found = (test.pvalue < ALPHA) & (faster.mean(axis=1) < base.mean(axis=1))
+    return {
+        "power": float(found.mean()),
+        "false_speedup": float((other.mean(axis=1) * ratio <= base.mean(axis=1)).mean()),
+    }
+
+
+def power_markdown(steps: Sequence[float], ratio: float, runs: Sequence[int] = POWER_RUNS) -> str:
+    """``power``'s table for several numbers of seeds a side."""
+    lines = [
+        f"| seeds a side | P(the test finds a {ratio:g}x faster entry faster) "
+        f"| P(an entry no faster shows a {ratio:g}x lower mean) |",
+        "|---:|---:|---:|",
+    ]
+    for n in runs:
+        p = power(steps, ratio, n)
+        lines.append(f"| {n} | {p['power']:.2f} | {p['false_speedup']:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
 def _steps(value: float) -> str:
     return f"{value / 1000:,.1f}k"
 

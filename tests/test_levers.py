@@ -175,6 +175,28 @@ def test_rank_compares_runs_of_one_cpu_with_each_other_only():
     assert "| 2 | lever | 4 |" in levers.rank(rows[4:], ["base", "lever"], reps=100)  # one CPU: plain names
 
 
+def test_power_takes_a_variants_distinct_solved_runs_and_refuses_unsolved_ones(capsys, tmp_path):
+    def row(variant, seed, steps, solved=True, machine=""):
+        return {"variant": variant, "seed": str(seed), "solved_at": "100" if solved else "",
+                "env_steps": str(steps), "gradient_steps": "9", "machine": machine}  # fmt: skip
+
+    rows = [row("base", s, 30_000 + 5_000 * s) for s in range(4)] + [row("base", 0, 30_000, machine="other")]
+    text = levers.power(rows + [row("lever", 0, 1, solved=False)], "base", 2.0)
+    assert text.startswith("base: 4 runs, court steps to solve 30,000 to 45,000\n")  # the reproduced run once
+    assert "| 4 | 1.00 | 0.00 |" in text  # 4 a side, every faster run under every base run: p = 2/70
+    with pytest.raises(ValueError, match="lever has 1 in levers.csv, 1 of them unsolved"):
+        levers.power(rows + [row("lever", 0, 1, solved=False)], "lever", 1.5)
+    with open(tmp_path / "levers.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    levers.main(["--power", "base", "--ratio", "2", "--out", str(tmp_path)])
+    assert "| 2 | 0.00 |" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        levers.main(["--power", "base", "--ratio", "1", "--out", str(tmp_path)])
+    assert "a --ratio above 1 (got 1)" in capsys.readouterr().err
+
+
 def test_a_variant_or_seed_named_twice_runs_once_and_a_finished_run_is_not_resumed(tmp_path, monkeypatch):
     seeds = []
 

@@ -123,3 +123,47 @@ def test_the_plots_are_written(tmp_path):
     paths = stats.plot(rows, ["a", "b", "c"], result, tmp_path, reps=100)
     assert [p.name for p in paths] == ["iqm.png", "performance_profile.png", "improvement.png"]
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in paths)
+
+
+def test_power_of_a_speedup_that_no_spread_hides_is_the_exact_tests_reach():
+    same = [30_000.0, 30_000.0, 30_000.0]  # every seed alike: a faster entry is faster on every seed
+    two, four = stats.power(same, 1.5, runs=2, sims=200), stats.power(same, 1.5, runs=4, sims=200)
+    assert two["power"] == 0.0  # 2 against 2: the smallest two-sided p is 2/6, never under 0.05
+    assert four["power"] == 1.0  # 4 against 4: 2/70 = 0.029
+    assert two["false_speedup"] == four["false_speedup"] == 0.0  # an equal entry never shows 1.5x
+
+
+def test_power_grows_with_seeds_and_an_entry_no_faster_shows_a_speedup_less_often():
+    steps = [
+        20_000.0,
+        21_000.0,
+        23_000.0,
+        30_000.0,
+        37_000.0,
+        46_000.0,
+        59_000.0,
+    ]  # a spread like the default's
+    results = [stats.power(steps, 1.5, n, sims=1_000) for n in (2, 5, 10, 20)]
+    assert [r["power"] for r in results] == sorted(r["power"] for r in results)
+    assert results[0]["power"] == 0.0 and results[-1]["power"] > 0.6
+    assert [r["false_speedup"] for r in results] == sorted(
+        (r["false_speedup"] for r in results), reverse=True
+    )
+    assert results[0]["false_speedup"] > 0.05
+    barely = stats.power(steps, 1.0001, 10, sims=2_000)  # next to no speed-up: a coin toss
+    assert 0.4 < barely["false_speedup"] < 0.6
+    assert stats.power(steps, 1.5, 5, sims=300, seed=3) == stats.power(steps, 1.5, 5, sims=300, seed=3)
+
+
+@pytest.mark.parametrize(
+    ("steps", "ratio", "runs", "match"),
+    [
+        ([30_000.0], 1.5, 4, "2 or more positive court steps"),
+        ([30_000.0, -1.0], 1.5, 4, "2 or more positive court steps"),
+        ([30_000.0, 20_000.0], 1.0, 4, "ratio 1.0: expected a speed-up above 1"),
+        ([30_000.0, 20_000.0], 1.5, 1, "runs 1: expected 2 or more seeds a side"),
+    ],
+)
+def test_power_refuses_what_it_cannot_measure(steps, ratio, runs, match):
+    with pytest.raises(ValueError, match=match):
+        stats.power(steps, ratio, runs)
