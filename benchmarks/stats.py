@@ -204,7 +204,7 @@ def power(
     base, other, faster = (rng.choice(steps, size=(sims, runs)) for _ in range(3))
     faster /= ratio  # ties within a side (a run drawn twice) leave U as it is
     test = scipy_stats.mannwhitneyu(faster, base, axis=1, method="exact")
-    found = (test.pvalue < ALPHA) & (faster.mean(axis=1) < base.mean(axis=1))
+    found = (test.pvalue < ALPHA) & (test.statistic < runs * runs / 2)  # U: pairs where faster is slower
     return {
         "power": float(found.mean()),
         "false_speedup": float((other.mean(axis=1) * ratio <= base.mean(axis=1)).mean()),
