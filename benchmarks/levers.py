@@ -4,6 +4,7 @@
     python benchmarks/levers.py utd4-1court --seed 0          # one variant, one seed
     python benchmarks/levers.py --report                      # the ablation table of every run so far
     python benchmarks/levers.py --rank course-episode200-tau005 course-episode200-tau005-decay40k
+    python benchmarks/levers.py --rank course course-nstep3 --plots docs/benchmark/levers   # + rliable plots
     python benchmarks/levers.py --power course-episode200-tau005   # seeds needed to tell 1.5x apart
 
 A variant is the base entry (``zoo_configs/ddpg.yml``, the shared view's) with some keys replaced
@@ -305,6 +306,16 @@ def cpu(row: dict[str, str]) -> str:
     return cpu_of(row.get("machine"))
 
 
+# CPUs measured to give the same runs (the same seed, episodes and steps; docs/training.md), each
+# with the name its runs are ranked under: ``rank`` pools them, ``table`` keeps their wall-clocks apart
+SAME_RUNS = {
+    "AMD EPYC family 23 model 1": "AMD EPYC",
+    "AMD EPYC family 25 model 1": "AMD EPYC",
+    "AMD EPYC family 26 model 2": "AMD EPYC",
+    "Intel(R) Xeon(R) Processor family 6 model 167": "Intel Xeon",
+}
+
+
 def table(rows: list[dict[str, str]]) -> str:
     """The ablation table: per variant, the seeds solved and the medians to solve over every seed
     run (an unsolved seed counts as never solving, so a median is "unsolved" unless half solved).
@@ -353,12 +364,15 @@ def distinct_runs(rows: list[dict[str, str]], variants: list[str]) -> dict[tuple
     return unique
 
 
-def rank(rows: list[dict[str, str]], variants: list[str], reps: int | None = None) -> str:
+def rank(
+    rows: list[dict[str, str]], variants: list[str], reps: int | None = None, plots: Path | None = None
+) -> str:
     """The comparison's ranking (``benchmarks.stats``: rliable's IQM of court steps to solve with
     bootstrap intervals, the probability of improvement) of the given variants' runs; a run that
     another machine reproduced (the same seed, episodes and steps) counts once. Where the runs left
-    come from several CPUs, each variant is ranked once per CPU (``name (CPU)``), as ``table`` splits
-    them: a seed takes another course on another CPU."""
+    come from several CPUs, each variant is ranked once per CPU (``name (CPU)``; the CPUs of
+    ``SAME_RUNS`` under one name): a seed takes another course on another CPU. With ``plots``, a
+    folder, rliable's plots of the ranking go there (``benchmarks.stats.plot``)."""
     from benchmarks import stats
 
     missing = [v for v in variants if not any(r["variant"] == v for r in rows)]
@@ -366,8 +380,9 @@ def rank(rows: list[dict[str, str]], variants: list[str], reps: int | None = Non
         without = f" ({', '.join(missing)}: no runs in levers.csv)" if missing else ""
         raise ValueError(f"--rank takes two or more variants with runs; got {variants}{without}")
     unique = distinct_runs(rows, variants)
-    by_cpu = len({cpu(r) for r in unique.values()}) > 1
-    setup = lambda r: f"{r['variant']} ({cpu(r) or 'not recorded'})" if by_cpu else r["variant"]  # noqa: E731
+    runs_of = lambda r: SAME_RUNS.get(cpu(r), cpu(r)) or "not recorded"  # noqa: E731
+    by_cpu = len({runs_of(r) for r in unique.values()}) > 1
+    setup = lambda r: f"{r['variant']} ({runs_of(r)})" if by_cpu else r["variant"]  # noqa: E731
     runs = [
         {
             "setup": setup(r),
@@ -378,7 +393,11 @@ def rank(rows: list[dict[str, str]], variants: list[str], reps: int | None = Non
         for r in unique.values()
     ]
     order = list(dict.fromkeys(setup(r) for v in variants for r in unique.values() if r["variant"] == v))
-    return stats.markdown(stats.ranking(runs, order, reps))
+    result = stats.ranking(runs, order, reps)
+    if plots is not None:
+        plots.mkdir(parents=True, exist_ok=True)
+        stats.plot(runs, order, result, plots, reps)
+    return stats.markdown(result)
 
 
 def power(rows: list[dict[str, str]], variant: str, ratio: float) -> str:
@@ -432,6 +451,7 @@ def main(argv: list[str] | None = None) -> None:
         help="how many seeds a side tell an entry --ratio times faster than each variant given",
     )
     parser.add_argument("--ratio", type=float, default=1.5, help="the speed-up of --power (default 1.5)")
+    parser.add_argument("--plots", type=Path, help="with --rank: write rliable's plots into this folder")
     parser.add_argument("--list", action="store_true")
     parser.add_argument("--report", action="store_true")
     parser.add_argument(
@@ -444,6 +464,8 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"no levers.csv in --out {args.out}: no run recorded there yet")
     if not (args.list or args.report or args.rank or args.variants):
         parser.error("name the variants to run (--list shows them), or give --list, --report or --rank")
+    if args.plots and not args.rank:
+        parser.error("--plots goes with --rank")
     if args.power and not (args.variants and args.ratio > 1):
         parser.error(f"--power takes the variants to measure and a --ratio above 1 (got {args.ratio:g})")
     if args.list:
@@ -457,7 +479,7 @@ def main(argv: list[str] | None = None) -> None:
         try:
             rows = read_csv(csv_path)
             if args.rank:
-                print(rank(rows, args.variants), end="")
+                print(rank(rows, args.variants, plots=args.plots), end="")
             else:
                 print("\n".join(power(rows, v, args.ratio) for v in args.variants), end="")
         except ValueError as e:

@@ -173,6 +173,9 @@ def test_rank_compares_runs_of_one_cpu_with_each_other_only():
     assert "| 1 | base (AMD EPYC) | 4 |" in text and "| 2 | lever (AMD EPYC) | 4 |" in text
     assert "| 3 | base (Intel Xeon) | 4 |" in text  # not pooled with the EPYC runs
     assert "| 2 | lever | 4 |" in levers.rank(rows[4:], ["base", "lever"], reps=100)  # one CPU: plain names
+    newer = [row("lever", s, 26_000 + s, "AMD EPYC family 26 model 2") for s in range(4, 6)]  # the same runs
+    text = levers.rank(rows + newer, ["base", "lever"], reps=100)
+    assert "| 2 | lever (AMD EPYC) | 6 |" in text and "family 26" not in text
 
 
 def test_power_takes_a_variants_distinct_solved_runs_and_refuses_unsolved_ones(capsys, tmp_path):
@@ -195,6 +198,27 @@ def test_power_takes_a_variants_distinct_solved_runs_and_refuses_unsolved_ones(c
     with pytest.raises(SystemExit):
         levers.main(["--power", "base", "--ratio", "1", "--out", str(tmp_path)])
     assert "a --ratio above 1 (got 1)" in capsys.readouterr().err
+
+
+def test_rank_with_plots_writes_rliables_plots_and_plots_alone_is_refused(capsys, tmp_path):
+    rows = [
+        {"variant": v, "seed": str(s), "solved_at": "100", "env_steps": str(base + 1000 * s), "machine": ""}
+        for v, base in (("slow", 40_000), ("fast", 10_000))
+        for s in range(4)
+    ]
+    with open(tmp_path / "levers.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    levers.main(["--rank", "slow", "fast", "--out", str(tmp_path), "--plots", str(tmp_path / "plots")])
+    assert "| 1 | fast | 4 |" in capsys.readouterr().out
+    pngs = sorted(p.name for p in (tmp_path / "plots").iterdir())
+    assert pngs == ["improvement.png", "iqm.png", "performance_profile.png"]
+    assert all((tmp_path / "plots" / p).stat().st_size > 1000 for p in pngs)
+    with pytest.raises(SystemExit):
+        levers.main(["--report", "--out", str(tmp_path), "--plots", str(tmp_path / "other")])
+    assert "--plots goes with --rank" in capsys.readouterr().err
+    assert not (tmp_path / "other").exists()
 
 
 def test_a_variant_or_seed_named_twice_runs_once_and_a_finished_run_is_not_resumed(tmp_path, monkeypatch):
