@@ -352,7 +352,7 @@ def table(rows: list[dict[str, str]]) -> str:
     return header + "".join(lines)
 
 
-def distinct_runs(rows: list[dict[str, str]], variants: list[str]) -> dict[tuple, dict[str, str]]:
+def distinct_runs(rows: list[dict[str, str]], variants: list[str]) -> list[dict[str, str]]:
     """The runs of ``variants``, a run that another machine reproduced (the same seed, episodes and
     steps) once, the first."""
     unique: dict[tuple, dict[str, str]] = {}
@@ -361,7 +361,7 @@ def distinct_runs(rows: list[dict[str, str]], variants: list[str]) -> dict[tuple
             unique.setdefault(
                 (r["variant"], r["seed"], r["solved_at"], r["env_steps"], r.get("gradient_steps")), r
             )
-    return unique
+    return list(unique.values())
 
 
 def rank(
@@ -381,7 +381,7 @@ def rank(
         raise ValueError(f"--rank takes two or more variants with runs; got {variants}{without}")
     unique = distinct_runs(rows, variants)
     runs_of = lambda r: SAME_RUNS.get(cpu(r), cpu(r)) or "not recorded"  # noqa: E731
-    by_cpu = len({runs_of(r) for r in unique.values()}) > 1
+    by_cpu = len({runs_of(r) for r in unique}) > 1
     setup = lambda r: f"{r['variant']} ({runs_of(r)})" if by_cpu else r["variant"]  # noqa: E731
     runs = [
         {
@@ -390,9 +390,9 @@ def rank(
             "env_steps_to_solve": float(r["env_steps"]) if r["solved_at"] else None,
             "env_steps": float(r["env_steps"]),
         }
-        for r in unique.values()
+        for r in unique
     ]
-    order = list(dict.fromkeys(setup(r) for v in variants for r in unique.values() if r["variant"] == v))
+    order = list(dict.fromkeys(setup(r) for v in variants for r in unique if r["variant"] == v))
     result = stats.ranking(runs, order, reps)
     if plots is not None:
         plots.mkdir(parents=True, exist_ok=True)
@@ -407,13 +407,13 @@ def power(rows: list[dict[str, str]], variant: str, ratio: float) -> str:
     from benchmarks import stats
 
     unique = distinct_runs(rows, [variant])
-    unsolved = sum(not r["solved_at"] for r in unique.values())
+    unsolved = sum(not r["solved_at"] for r in unique)
     if len(unique) < 2 or unsolved:
         raise ValueError(
             f"--power takes a variant with 2 or more runs, all solved; {variant} has {len(unique)} "
             f"in levers.csv, {unsolved} of them unsolved"
         )
-    steps = [float(r["env_steps"]) for r in unique.values()]
+    steps = [float(r["env_steps"]) for r in unique]
     head = f"{variant}: {len(steps)} runs, court steps to solve {min(steps):,.0f} to {max(steps):,.0f}\n\n"
     return head + stats.power_markdown(steps, ratio)
 

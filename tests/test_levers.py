@@ -189,10 +189,8 @@ def test_power_takes_a_variants_distinct_solved_runs_and_refuses_unsolved_ones(c
     assert "| 4 | 1.00 | 0.00 |" in text  # 4 a side, every faster run under every base run: p = 2/70
     with pytest.raises(ValueError, match="lever has 1 in levers.csv, 1 of them unsolved"):
         levers.power(rows + [row("lever", 0, 1, solved=False)], "lever", 1.5)
-    with open(tmp_path / "levers.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    for r in rows:
+        levers.append_row(tmp_path / "levers.csv", r)
     levers.main(["--power", "base", "--ratio", "2", "--out", str(tmp_path)])
     assert "| 2 | 0.00 |" in capsys.readouterr().out
     with pytest.raises(SystemExit):
@@ -206,10 +204,8 @@ def test_rank_with_plots_writes_rliables_plots_and_plots_alone_is_refused(capsys
         for v, base in (("slow", 40_000), ("fast", 10_000))
         for s in range(4)
     ]
-    with open(tmp_path / "levers.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    for r in rows:
+        levers.append_row(tmp_path / "levers.csv", r)
     levers.main(["--rank", "slow", "fast", "--out", str(tmp_path), "--plots", str(tmp_path / "plots")])
     assert "| 1 | fast | 4 |" in capsys.readouterr().out
     pngs = sorted(p.name for p in (tmp_path / "plots").iterdir())
