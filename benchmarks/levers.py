@@ -307,7 +307,7 @@ def cpu(row: dict[str, str]) -> str:
 
 
 # CPUs measured to give the same runs (the same seed, episodes and steps; docs/training.md), each
-# with the name its runs are ranked under: ``rank`` pools them, ``table`` keeps their wall-clocks apart
+# with the name its runs go under: ``table`` and ``rank`` count a seed once a group
 SAME_RUNS = {
     "AMD EPYC family 23 model 1": "AMD EPYC",
     "AMD EPYC family 25 model 1": "AMD EPYC",
@@ -316,19 +316,63 @@ SAME_RUNS = {
 }
 
 
+def runs_of(row: dict[str, str]) -> str:
+    """The name a row's runs go under: its CPU's group of ``SAME_RUNS``, else its CPU."""
+    return SAME_RUNS.get(cpu(row), cpu(row)) or "not recorded"
+
+
+def distinct_runs(rows: list[dict[str, str]], variants: list[str]) -> list[dict[str, str]]:
+    """The runs of ``variants``, one per seed and ``runs_of`` group: the row that went furthest (the
+    solved one, else the most court steps: a run its wall-clock cap cut short is the start of the
+    same seed's longer run on a CPU of its group), and a run that another CPU reproduced (the same
+    seed, episodes and steps) once, the first."""
+    reproduced: dict[tuple, dict[str, str]] = {}
+    for r in rows:
+        if r["variant"] in variants:
+            reproduced.setdefault(
+                (r["variant"], r["seed"], r["solved_at"], r["env_steps"], r.get("gradient_steps")), r
+            )
+    furthest: dict[tuple, dict[str, str]] = {}
+    for r in reproduced.values():
+        key = (r["variant"], runs_of(r), r["seed"])
+        held = furthest.setdefault(key, r)
+        if not held["solved_at"] and (r["solved_at"] or float(r["env_steps"]) > float(held["env_steps"])):
+            furthest[key] = r
+    return list(furthest.values())
+
+
+def wall_clock(rows: list[dict[str, str]], runs: list[dict[str, str]]) -> str:
+    """The median wall-clock to solve of ``runs``, a variant's ``distinct_runs`` of one group; where
+    CPUs of the group ran them (``rows``, those that went as far), each CPU's median and run count."""
+
+    def minutes(runs: list[dict[str, str]]) -> str:
+        wall = _median_with_unsolved([float(r["wall_clock"]) if r["solved_at"] else None for r in runs])
+        return "unsolved" if wall is None else f"{wall / 60:.1f} min"
+
+    furthest = {(r["seed"], r["solved_at"], r["env_steps"]) for r in runs}
+    by_cpu: dict[str, dict[str, dict[str, str]]] = {}
+    for r in rows:
+        if (r["seed"], r["solved_at"], r["env_steps"]) in furthest:
+            by_cpu.setdefault(cpu(r) or "not recorded", {}).setdefault(r["seed"], r)
+    if len(by_cpu) == 1 or minutes(runs) == "unsolved":
+        return minutes(runs)
+    return "; ".join(f"{minutes([*seeds.values()])} ({name}, {len(seeds)})" for name, seeds in by_cpu.items())
+
+
 def table(rows: list[dict[str, str]]) -> str:
     """The ablation table: per variant, the seeds solved and the medians to solve over every seed
     run (an unsolved seed counts as never solving, so a median is "unsolved" unless half solved).
-    Rows of several machines get a column naming the CPU, and a row per variant and CPU: the same
-    seed gives other episodes on another CPU, and other wall-clocks."""
-    by_cpu = len({cpu(r) for r in rows}) > 1
+    Rows of several CPUs get a column naming them, and a row per variant and ``runs_of`` group: the
+    same seed takes another course on a CPU of another group. A seed counts once a group (its
+    ``distinct_runs`` row, whose wall-clock is that of the CPU that ran it)."""
+    by_cpu = len({runs_of(r) for r in rows}) > 1
     header = (
         "| variant | what it changes | " + "machine | " * by_cpu + "solved | episodes | court steps"
         " | gradient steps | wall-clock |\n|---|---|" + "---|" * by_cpu + "---:|---:|---:|---:|---:|\n"
     )
     lines = []
-    for name, machine in dict.fromkeys((r["variant"], cpu(r) if by_cpu else "") for r in rows):
-        runs = [r for r in rows if r["variant"] == name and (not by_cpu or cpu(r) == machine)]
+    for name, machine in dict.fromkeys((r["variant"], runs_of(r) if by_cpu else "") for r in rows):
+        runs = [r for r in distinct_runs(rows, [name]) if not by_cpu or runs_of(r) == machine]
         solved = [bool(r["solved_at"]) for r in runs]
 
         def median(key: str, runs=runs, solved=solved) -> float | None:
@@ -337,31 +381,18 @@ def table(rows: list[dict[str, str]]) -> str:
         changes = {  # the course-style baseline's entry goes without saying
             k: describe(v) for k, v in VARIANTS.get(name, {}).items() if (k, v) != ("entry", "ddpg:course")
         }
-        wall = median("wall_clock")
         cells = [
             name,
             ", ".join(f"{k}: {v}" for k, v in changes.items()).replace("|", "/") or "-",
-            *([machine or "not recorded"] if by_cpu else []),
+            *([machine] if by_cpu else []),
             f"{sum(solved)}/{len(runs)}",
             _num(_median_with_unsolved([int(r["solved_at"]) if r["solved_at"] else None for r in runs])),
             _num(median("env_steps")),
             _num(median("gradient_steps")),
-            "unsolved" if wall is None else f"{wall / 60:.1f} min",
+            wall_clock([r for r in rows if r["variant"] == name], runs),
         ]
         lines.append("| " + " | ".join(cells) + " |\n")
     return header + "".join(lines)
-
-
-def distinct_runs(rows: list[dict[str, str]], variants: list[str]) -> list[dict[str, str]]:
-    """The runs of ``variants``, a run that another machine reproduced (the same seed, episodes and
-    steps) once, the first."""
-    unique: dict[tuple, dict[str, str]] = {}
-    for r in rows:
-        if r["variant"] in variants:
-            unique.setdefault(
-                (r["variant"], r["seed"], r["solved_at"], r["env_steps"], r.get("gradient_steps")), r
-            )
-    return list(unique.values())
 
 
 def rank(
@@ -380,7 +411,6 @@ def rank(
         without = f" ({', '.join(missing)}: no runs in levers.csv)" if missing else ""
         raise ValueError(f"--rank takes two or more variants with runs; got {variants}{without}")
     unique = distinct_runs(rows, variants)
-    runs_of = lambda r: SAME_RUNS.get(cpu(r), cpu(r)) or "not recorded"  # noqa: E731
     by_cpu = len({runs_of(r) for r in unique}) > 1
     setup = lambda r: f"{r['variant']} ({runs_of(r)})" if by_cpu else r["variant"]  # noqa: E731
     runs = [

@@ -145,6 +145,29 @@ def test_runs_of_two_cpus_get_a_row_each_and_a_machine_column():
     assert "machine" not in levers.table(rows[:2]).splitlines()[0]  # one CPU: no column
 
 
+def test_a_seed_counts_once_a_cpu_group_by_its_furthest_run():
+    def row(seed, solved_at, steps, machine, wall="60"):
+        return {"variant": "course", "seed": str(seed), "solved_at": solved_at, "env_steps": str(steps),
+                "gradient_steps": "1", "wall_clock": wall, "machine": machine}  # fmt: skip
+
+    epyc, newer_epyc = "AMD EPYC family 23 model 1, 2 cores", "AMD EPYC family 26 model 2, 2 cores"
+    rows = [row(3, "", 26_763, epyc, wall="1200"), row(3, "405", 30_000, newer_epyc, wall="600")]
+    rows += [row(4, "", 50_000, epyc), row(4, "", 20_000, newer_epyc)]  # unsolved both: the longer
+    rows += [row(3, "", 90_000, "Intel Xeon")]  # another group: another run of seed 3
+    assert [(r["seed"], r["env_steps"]) for r in levers.distinct_runs(rows, ["course"])] == [
+        ("3", "30000"), ("4", "50000"), ("3", "90000"),
+    ]  # fmt: skip
+    lines = levers.table(rows).splitlines()
+    assert lines[2] == "| course | - | AMD EPYC | 1/2 | unsolved | unsolved | unsolved | unsolved |"
+    assert lines[3].startswith("| course | - | Intel Xeon | 0/1 |") and len(lines) == 4
+    one_group = levers.table(rows[:2]).splitlines()
+    assert one_group[2] == "| course | - | 1/1 | 405 | 30,000 | 1 | 10.0 min |"  # the cut-short run left out
+    again = [row(3, "405", 30_000, epyc, wall="900"), row(5, "300", 20_000, epyc, wall="1500")]
+    cells = levers.table(rows[:2] + again).splitlines()[2].split(" | ")  # each CPU's wall-clock
+    assert cells[2:5] == ["2/2", "352", "25,000"]
+    assert cells[6] == "10.0 min (AMD EPYC family 26 model 2, 1); 20.0 min (AMD EPYC family 23 model 1, 2) |"
+
+
 def test_rank_orders_variants_by_court_steps_with_rliables_intervals():
     def row(variant, seed, steps, solved=True):
         solved_at = "100" if solved else ""
