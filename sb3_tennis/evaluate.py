@@ -6,7 +6,9 @@
 
 The policies act deterministically. The episodes are played on a batch of courts at once (court i
 seeded with ``seed + i``), so 100 full-length episodes take seconds, on the court the policy was
-trained on (its run's ``max_cycles`` and ``observe_ball_velocity``).
+trained on (its run's ``max_cycles`` and ``observe_ball_velocity``). Printed as JSON: the mean,
+lowest and highest score, whether the 100-episode mean solves, the court, and ``actions_at_bound``,
+the share of the policy's moves and jumps at -1 or +1 (``ActionsAtBounds``).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from sb3_tennis.wrappers.common import agent_observations
 # Observations (N, 2, 24) of N courts -> actions (N, 2, 2).
 CourtPolicy = Callable[[np.ndarray], np.ndarray]
 EPISODES, SEED = 100, 12345  # the command's defaults: the solve rule's 100 episodes, a seed no run trains on
+AT_BOUND = 0.99  # an action of at least this size counts as at its bound
 
 
 def racket_policy(policies: list, obs_mode: str) -> CourtPolicy:
@@ -150,6 +153,26 @@ def evaluate(
     return [float(s) for s in scores]
 
 
+class ActionsAtBounds:
+    """A court policy that counts its actions at a bound of [-1, 1] (``|a| >= AT_BOUND``), the move
+    and the jump apart. An actor whose tanh output saturated plays only these, and its gradient
+    through them is about 0: a run that stopped learning this way shows 1.0 for both."""
+
+    def __init__(self, policy: CourtPolicy) -> None:
+        self.policy, self.court = policy, court_of(policy)
+        self.at_bound, self.played = np.zeros(2), 0
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        actions = self.policy(obs)
+        self.at_bound += (np.abs(actions) >= AT_BOUND).sum(axis=(0, 1))
+        self.played += actions.shape[0] * actions.shape[1]
+        return actions
+
+    def shares(self) -> dict[str, float]:
+        """The share of the actions played so far at a bound: ``{"move": ..., "jump": ...}``."""
+        return {k: round(float(n) / max(self.played, 1), 4) for k, n in zip(("move", "jump"), self.at_bound)}
+
+
 def dict_policy(policy: CourtPolicy) -> Callable[[dict], dict]:
     """The same policy for the PettingZoo env's observation dicts (for videos)."""
 
@@ -182,7 +205,7 @@ def main(argv: list[str] | None = None) -> None:
         if args.video_steps is not None and args.video_steps < 1:
             raise ValueError(f"--video-steps {args.video_steps}: expected an integer >= 1")
         check_courts(args.episodes, args.seed, flags="--")
-        policy = load_court_policy(args.path)
+        policy = ActionsAtBounds(load_court_policy(args.path))
         scores = evaluate(policy, args.episodes, args.seed)
     except ValueError as e:
         sys.exit(f"error: {e}")
@@ -193,6 +216,7 @@ def main(argv: list[str] | None = None) -> None:
         "max": round(max(scores), 4),
         "solved": len(scores) >= SOLVED_WINDOW and reaches(float(np.mean(scores))),  # over 100 episodes
         "court": (court_of(policy) or CourtSettings()).kwargs(),
+        "actions_at_bound": policy.shares(),  # of the 100 episodes' actions, before any video
     }
     if args.video:
         from sb3_tennis.video import record_match

@@ -809,6 +809,24 @@ def test_evaluate_refuses_bad_arguments_before_playing(tmp_path, monkeypatch):
         evaluate.main([str(out), "--video", str(tmp_path / "file" / "m.gif")])
 
 
+def test_evaluate_counts_the_actions_at_their_bounds():
+    """A saturated actor (every action at -1 or +1) shows 1.0; racket B at the bounds and racket A
+    inside them half that; a jump of 0.98 is not at its bound."""
+    from sb3_tennis import evaluate
+
+    def constant(a, b):
+        return lambda obs: np.broadcast_to(np.float32([a, b]), (*obs.shape[:2], 2)).copy()
+
+    for actions, shares in (([1.0, -1.0], (1.0, 1.0)), ([-1.0, 0.98], (1.0, 0.0))):
+        policy = evaluate.ActionsAtBounds(constant(*actions))
+        assert len(evaluate.evaluate(policy, episodes=3)) == 3
+        assert policy.shares() == dict(zip(("move", "jump"), shares))
+    inside = np.float32([[0.3, -0.2], [1.0, -1.0]])  # racket A inside the bounds, racket B at them
+    policy = evaluate.ActionsAtBounds(lambda obs: np.broadcast_to(inside, (*obs.shape[:2], 2)).copy())
+    evaluate.evaluate(policy, episodes=2)
+    assert policy.shares() == {"move": 0.5, "jump": 0.5}
+
+
 def test_evaluate_in_python_plays_the_episodes_of_the_command(tmp_path, capsys):
     """evaluate()'s defaults are the command's (100 episodes, seed 12345): the same numbers."""
     from sb3_tennis import evaluate
@@ -823,6 +841,8 @@ def test_evaluate_in_python_plays_the_episodes_of_the_command(tmp_path, capsys):
     assert printed["mean_score"] == round(float(np.mean(scores)), 4) and printed["max"] == round(
         max(scores), 4
     )
+    assert set(printed["actions_at_bound"]) == {"move", "jump"}
+    assert all(0 <= share <= 1 for share in printed["actions_at_bound"].values())
 
 
 def test_evaluate_and_the_video_rebuild_the_court_of_the_run(tmp_path, monkeypatch):
