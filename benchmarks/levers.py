@@ -6,6 +6,7 @@
     python benchmarks/levers.py --rank course-episode200-tau005 course-episode200-tau005-decay40k
     python benchmarks/levers.py --rank course course-nstep3 --plots docs/benchmark/levers   # + rliable plots
     python benchmarks/levers.py --power course-episode200-tau005   # seeds needed to tell 1.5x apart
+    python benchmarks/levers.py --rank course course-utd8 --cpu "AMD EPYC"   # one CPU group's runs only
 
 A variant is the base entry (``zoo_configs/ddpg.yml``, the shared view's) with some keys replaced
 (``VARIANTS``; ``view``, ``algo`` and ``obs`` pick the setup, default shared, ddpg and local, and
@@ -321,6 +322,16 @@ def runs_of(row: dict[str, str]) -> str:
     return SAME_RUNS.get(cpu(row), cpu(row)) or "not recorded"
 
 
+def of_cpu(rows: list[dict[str, str]], group: str | None) -> list[dict[str, str]]:
+    """The rows whose runs go under ``group`` (``runs_of``); all of them for None."""
+    if group is None:
+        return rows
+    groups = sorted({runs_of(r) for r in rows})
+    if group not in groups:
+        raise ValueError(f"--cpu {group!r}: levers.csv has runs of {groups}")
+    return [r for r in rows if runs_of(r) == group]
+
+
 def distinct_runs(rows: list[dict[str, str]], variants: list[str]) -> list[dict[str, str]]:
     """The runs of ``variants``, one per seed and ``runs_of`` group: the row that went furthest (the
     solved one, else the most court steps: a run its wall-clock cap cut short is the start of the
@@ -482,6 +493,9 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--ratio", type=float, default=1.5, help="the speed-up of --power (default 1.5)")
     parser.add_argument("--plots", type=Path, help="with --rank: write rliable's plots into this folder")
+    parser.add_argument(
+        "--cpu", help="with --report, --rank or --power: the runs of this CPU group only ('AMD EPYC')"
+    )
     parser.add_argument("--list", action="store_true")
     parser.add_argument("--report", action="store_true")
     parser.add_argument(
@@ -496,18 +510,23 @@ def main(argv: list[str] | None = None) -> None:
         parser.error("name the variants to run (--list shows them), or give --list, --report or --rank")
     if args.plots and not args.rank:
         parser.error("--plots goes with --rank")
+    if args.cpu and not (args.report or args.rank or args.power):
+        parser.error("--cpu goes with --report, --rank or --power")
     if args.power and not (args.variants and args.ratio > 1):
         parser.error(f"--power takes the variants to measure and a --ratio above 1 (got {args.ratio:g})")
     if args.list:
         for name, overrides in VARIANTS.items():
             print(f"{name:26} {overrides}")
         return
+    try:
+        rows = of_cpu(read_csv(csv_path), args.cpu) if args.report or args.rank or args.power else []
+    except ValueError as e:
+        sys.exit(f"error: {e}")
     if args.report:
-        print(table(read_csv(csv_path)), end="")
+        print(table(rows), end="")
         return
     if args.rank or args.power:
         try:
-            rows = read_csv(csv_path)
             if args.rank:
                 print(rank(rows, args.variants, plots=args.plots), end="")
             else:

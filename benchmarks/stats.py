@@ -281,15 +281,18 @@ def plot(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import seaborn as sns  # rliable's own plotting library
     from rliable import plot_utils
 
     folder = Path(folder)
     scores = steps_to_solve(rows, order)
     shown, agg = result["ranked"] + result.get("unranked", []), result["aggregates"]
+    palette = sns.color_palette("colorblind" if len(shown) <= 10 else "tab20", len(shown))  # one colour each
+    colors = dict(zip(shown, palette))
     points = {n: np.array([agg[n]["iqm"], agg[n]["median"]]) / 1000 for n in shown}
     intervals = {n: np.array([agg[n]["iqm_ci"], agg[n]["median_ci"]]).T / 1000 for n in shown}
     fig, _ = plot_utils.plot_interval_estimates(
-        points, intervals, ["IQM", "Median"], algorithms=shown[::-1], xlabel="",
+        points, intervals, ["IQM", "Median"], algorithms=shown[::-1], colors=colors, xlabel="",
         subfigure_width=4.5, row_height=0.5,
     )  # fmt: skip
     fig.supxlabel("court steps to solve (1,000s)", y=-0.25, fontsize="large")
@@ -301,7 +304,7 @@ def plot(
     profile, cis = profiles(scores, taus, reps)
     fig, ax = plt.subplots(figsize=(7, 4))
     plot_utils.plot_performance_profiles(
-        profile, taus / 1000, performance_profile_cis=cis, ax=ax,
+        profile, taus / 1000, performance_profile_cis=cis, ax=ax, colors=colors,
         xlabel="court steps (thousands)", ylabel="fraction of runs solved", labelsize="medium",
     )  # fmt: skip
     ax.legend(fontsize=7, loc="upper left")

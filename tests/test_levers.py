@@ -330,3 +330,28 @@ def test_a_run_killed_before_its_row_is_continued_from_its_checkpoint(tmp_path, 
         assert row["resumes"] == n
     rows = list(csv.DictReader(open(tmp_path / "levers.csv")))
     assert [r["resumes"] for r in rows] == ["0", "1", "2"]
+
+
+def test_cpu_keeps_one_groups_runs_and_an_unknown_group_is_refused_naming_the_groups(capsys, tmp_path):
+    for variant, base in (("slow", 40_000), ("fast", 10_000)):
+        for s in range(4):
+            for machine, shift in (
+                ("AMD EPYC family 26 model 2, 2 cores", 0),
+                ("Intel Xeon, 2 cores", 50_000),
+            ):
+                row = {"variant": variant, "seed": str(s), "solved_at": "100", "episodes": "100",
+                       "env_steps": str(base + shift + 1000 * s), "gradient_steps": "9", "wall_clock": "60",
+                           "machine": machine}  # fmt: skip
+                levers.append_row(tmp_path / "levers.csv", row)
+    levers.main(["--rank", "slow", "fast", "--out", str(tmp_path), "--cpu", "AMD EPYC"])
+    text = capsys.readouterr().out
+    assert "| 1 | fast | 4 |" in text and "| 2 | slow | 4 |" in text and "Xeon" not in text
+    levers.main(["--report", "--out", str(tmp_path), "--cpu", "Intel Xeon"])
+    assert "| slow | - | 4/4 | 100 | 91,500 |" in capsys.readouterr().out  # one group: no machine column
+    with pytest.raises(
+        SystemExit, match=r"--cpu 'Intel': levers.csv has runs of \['AMD EPYC', 'Intel Xeon'\]"
+    ):
+        levers.main(["--report", "--out", str(tmp_path), "--cpu", "Intel"])
+    with pytest.raises(SystemExit):
+        levers.main(["slow", "--out", str(tmp_path), "--cpu", "AMD EPYC"])
+    assert "--cpu goes with --report, --rank or --power" in capsys.readouterr().err
