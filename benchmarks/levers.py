@@ -332,6 +332,11 @@ def of_cpu(rows: list[dict[str, str]], group: str | None) -> list[dict[str, str]
     return [r for r in rows if runs_of(r) == group]
 
 
+def run_key(row: dict[str, str]) -> tuple:
+    """What makes two rows one run: the same variant, seed, solve, court steps and gradient steps."""
+    return row["variant"], row["seed"], row["solved_at"], row["env_steps"], row.get("gradient_steps")
+
+
 def distinct_runs(rows: list[dict[str, str]], variants: list[str]) -> list[dict[str, str]]:
     """The runs of ``variants``, one per seed and ``runs_of`` group: the row that went furthest (the
     solved one, else the most court steps: a run its wall-clock cap cut short is the start of the
@@ -340,9 +345,7 @@ def distinct_runs(rows: list[dict[str, str]], variants: list[str]) -> list[dict[
     reproduced: dict[tuple, dict[str, str]] = {}
     for r in rows:
         if r["variant"] in variants:
-            reproduced.setdefault(
-                (r["variant"], r["seed"], r["solved_at"], r["env_steps"], r.get("gradient_steps")), r
-            )
+            reproduced.setdefault(run_key(r), r)
     furthest: dict[tuple, dict[str, str]] = {}
     for r in reproduced.values():
         key = (r["variant"], runs_of(r), r["seed"])
@@ -354,16 +357,17 @@ def distinct_runs(rows: list[dict[str, str]], variants: list[str]) -> list[dict[
 
 def wall_clock(rows: list[dict[str, str]], runs: list[dict[str, str]]) -> str:
     """The median wall-clock to solve of ``runs``, a variant's ``distinct_runs`` of one group; where
-    CPUs of the group ran them (``rows``, those that went as far), each CPU's median and run count."""
+    CPUs of the group ran them (the rows of ``rows`` that are these runs), each CPU's median and run
+    count."""
 
     def minutes(runs: list[dict[str, str]]) -> str:
         wall = _median_with_unsolved([float(r["wall_clock"]) if r["solved_at"] else None for r in runs])
         return "unsolved" if wall is None else f"{wall / 60:.1f} min"
 
-    furthest = {(r["seed"], r["solved_at"], r["env_steps"]) for r in runs}
+    furthest = {run_key(r) for r in runs}
     by_cpu: dict[str, dict[str, dict[str, str]]] = {}
     for r in rows:
-        if (r["seed"], r["solved_at"], r["env_steps"]) in furthest:
+        if run_key(r) in furthest:
             by_cpu.setdefault(cpu(r) or "not recorded", {}).setdefault(r["seed"], r)
     if len(by_cpu) == 1 or minutes(runs) == "unsolved":
         return minutes(runs)
@@ -382,8 +386,9 @@ def table(rows: list[dict[str, str]]) -> str:
         " | gradient steps | wall-clock |\n|---|---|" + "---|" * by_cpu + "---:|---:|---:|---:|---:|\n"
     )
     lines = []
+    unique = distinct_runs(rows, list(dict.fromkeys(r["variant"] for r in rows)))
     for name, machine in dict.fromkeys((r["variant"], runs_of(r) if by_cpu else "") for r in rows):
-        runs = [r for r in distinct_runs(rows, [name]) if not by_cpu or runs_of(r) == machine]
+        runs = [r for r in unique if r["variant"] == name and (not by_cpu or runs_of(r) == machine)]
         solved = [bool(r["solved_at"]) for r in runs]
 
         def median(key: str, runs=runs, solved=solved) -> float | None:
@@ -400,7 +405,7 @@ def table(rows: list[dict[str, str]]) -> str:
             _num(_median_with_unsolved([int(r["solved_at"]) if r["solved_at"] else None for r in runs])),
             _num(median("env_steps")),
             _num(median("gradient_steps")),
-            wall_clock([r for r in rows if r["variant"] == name], runs),
+            wall_clock(rows, runs),
         ]
         lines.append("| " + " | ".join(cells) + " |\n")
     return header + "".join(lines)
@@ -518,21 +523,18 @@ def main(argv: list[str] | None = None) -> None:
         for name, overrides in VARIANTS.items():
             print(f"{name:26} {overrides}")
         return
-    try:
-        rows = of_cpu(read_csv(csv_path), args.cpu) if args.report or args.rank or args.power else []
-    except ValueError as e:
-        sys.exit(f"error: {e}")
-    if args.report:
-        print(table(rows), end="")
-        return
-    if args.rank or args.power:
+    if args.report or args.rank or args.power:
         try:
-            if args.rank:
-                print(rank(rows, args.variants, plots=args.plots), end="")
+            rows = of_cpu(read_csv(csv_path), args.cpu)
+            if args.report:
+                text = table(rows)
+            elif args.rank:
+                text = rank(rows, args.variants, plots=args.plots)
             else:
-                print("\n".join(power(rows, v, args.ratio) for v in args.variants), end="")
+                text = "\n".join(power(rows, v, args.ratio) for v in args.variants)
         except ValueError as e:
             sys.exit(f"error: {e}")
+        print(text, end="")
         return
     try:
         check_arguments(args)

@@ -216,7 +216,7 @@ def main(argv: list[str] | None = None) -> None:
         "max": round(max(scores), 4),
         "solved": len(scores) >= SOLVED_WINDOW and reaches(float(np.mean(scores))),  # over 100 episodes
         "court": (court_of(policy) or CourtSettings()).kwargs(),
-        "actions_at_bound": policy.shares(),  # of the 100 episodes' actions, before any video
+        "actions_at_bound": policy.shares(),  # of every action played until each court ended an episode
     }
     if args.video:
         from sb3_tennis.video import record_match
