@@ -133,6 +133,16 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # a lever of the default (course-episode200-tau005) for wall-clock: half the gradient steps an
     # episode, the targets moving as far per episode (tau 0.01)
     "course-episode100-tau01": course(callback=[*noise(**COURSE_NOISE), per_episode(100)], tau=0.01),
+    # levers of the default (course-episode200-tau005) for episodes: twice the budget an episode;
+    # a shorter horizon; half the noise (and its drift); twice the learning rate
+    "course-episode400-tau005": course(
+        callback=[*noise(**COURSE_NOISE), per_episode(400, max_per_step=64)], tau=0.005
+    ),
+    "course-episode200-tau005-gamma095": course(callback=EPISODE200, tau=0.005, gamma=0.95),
+    "course-episode200-tau005-sigma005": course(
+        callback=[*noise(**{**COURSE_NOISE, "sigma": 0.05}), per_episode(200)], tau=0.005
+    ),
+    "course-episode200-tau005-lr4e4": course(callback=EPISODE200, tau=0.005, learning_rate=4e-4),
     # study shared-ddpg-entry's trial 8 (docs/tuning.md), on seeds the study never saw
     "study-trial8": course(
         learning_rate=9.196549768176405e-05,
