@@ -36,6 +36,7 @@ import json
 import pickle
 import sys
 import types
+import warnings
 import zipfile
 from collections import OrderedDict, deque
 from collections.abc import Iterator
@@ -403,8 +404,16 @@ def model_objects(
 def load_model(algo_class: type, path: str | Path, **kwargs: Any) -> Any:
     """``algo_class.load(path, **kwargs)`` with the file's pickled items read by :class:`Unpickler`
     (:func:`model_objects`; ``custom_objects`` in ``kwargs`` take precedence)."""
+    from stable_baselines3.common.buffers import NStepReplayBuffer
+
     objects = model_objects(path, given=kwargs.pop("custom_objects", None))
-    return algo_class.load(path, custom_objects=objects, **kwargs)
+    buffer_class = objects.get("replay_buffer_class")
+    with warnings.catch_warnings():
+        if isinstance(buffer_class, type) and issubclass(buffer_class, NStepReplayBuffer):
+            # SB3 set this class up from n_steps when the model was made, and load restores its
+            # replay_buffer_kwargs (n_steps, gamma): its "n_steps is ignored" warning is moot here
+            warnings.filterwarnings("ignore", message=r"`n_steps=\d+` is ignored because a custom")
+        return algo_class.load(path, custom_objects=objects, **kwargs)
 
 
 def load_replay_buffer(model: Any, path: str | Path) -> None:

@@ -5,6 +5,7 @@ import json
 import pickle
 import shutil
 import sys
+import warnings
 import zipfile
 
 import numpy as np
@@ -240,6 +241,21 @@ RMS = (
     named("stable_baselines3.common.running_mean_std", "RunningMeanStd") + pickle.EMPTY_TUPLE + pickle.NEWOBJ
 )
 STRUCTURED = pickle.dumps(np.dtype([("a", "<f8")]), protocol=4)  # plain V8, then fields set by BUILD
+
+
+def test_a_model_with_n_step_returns_loads_without_sb3s_spurious_warning(tmp_path):
+    from stable_baselines3.common.buffers import NStepReplayBuffer
+
+    from sb3_tennis.safeload import load_model
+
+    DDPG("MlpPolicy", make_view("selfplay"), seed=0, n_steps=3, gamma=0.9, **TINY).save(tmp_path / "m.zip")
+    with pytest.warns(UserWarning, match="`n_steps=3` is ignored because a custom"):
+        DDPG.load(tmp_path / "m.zip")  # SB3's own load warns, though the saved buffer computes them
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        loaded = load_model(DDPG, tmp_path / "m.zip", device="cpu")
+    assert isinstance(loaded.replay_buffer, NStepReplayBuffer)
+    assert (loaded.replay_buffer.n_steps, loaded.replay_buffer.gamma) == (3, 0.9)
 
 
 @pytest.mark.parametrize(
