@@ -143,6 +143,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
         callback=[*noise(**{**COURSE_NOISE, "sigma": 0.05}), per_episode(200)], tau=0.005
     ),
     "course-episode200-tau005-lr4e4": course(callback=EPISODE200, tau=0.005, learning_rate=4e-4),
+    "course-episode200-tau005-lr8e4": course(callback=EPISODE200, tau=0.005, learning_rate=8e-4),
     # study shared-ddpg-entry's trial 8 (docs/tuning.md), on seeds the study never saw
     "study-trial8": course(
         learning_rate=9.196549768176405e-05,
