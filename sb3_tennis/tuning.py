@@ -1,6 +1,6 @@
 """Optuna studies over a Tennis setup's hyperparameters (``python tune.py``).
 
-    python tune.py --view shared --algo td3                      # 10 trials, 2 seeds of 100k timesteps
+    python tune.py --view shared --algo td3                      # 10 trials, 5 seeds of 100k timesteps
     python tune.py --view shared --algo td3 --n-trials 20        # again: 20 more trials, same study
     python tune.py --view joint --algo ddpg --n-timesteps 50000 --export joint-ddpg.yml
     python tune.py --storage postgresql://user:pw@db-host/optuna --study-name tennis-td3   # every worker
@@ -10,8 +10,9 @@
 Every trial is a run of the training command (``sb3_tennis.train.train``) on a zoo entry: the
 project's own entry for the view (``zoo_configs/<algo>.yml``) with the sampled hyperparameters
 put in, written to ``<study folder>/trials/<number>.yml`` (its runs' scores to
-``<number>-seed<S>.csv``). Every trial trains ``--seeds-per-trial`` runs, seeds ``--seed``,
-``--seed`` + 1, ...: trials differ by their hyperparameters only, and one lucky seed does not win.
+``<number>-seed<S>.csv``). Every trial trains ``--seeds-per-trial`` runs (5 for a new study; a
+study keeps its own), seeds ``--seed``, ``--seed`` + 1, ...: trials differ by their
+hyperparameters only, and one lucky seed does not win.
 Each run (seed) trains for ``--n-timesteps`` model timesteps (SB3's ``num_timesteps``, as
 ``--total-timesteps`` of the training command; on the independent view, both learners' together,
 so give it a budget well above 2 x its 2,000-step phases), or ``--max-minutes`` of training,
@@ -95,7 +96,7 @@ from sb3_tennis.train import (
 )
 
 OBJECTIVE = "court-steps-to-solve-v1"  # stored with the study: the objective's definition, versioned
-SEEDS_PER_TRIAL = 2
+SEEDS_PER_TRIAL = 5  # a new study's runs per trial (a study keeps its own)
 SETUP_WAIT = 5.0  # seconds a worker joining a study without a setup waits for its creator's
 REPORTS_PER_SEED = 4  # a new study's reports to the pruner per seed of a trial (an older study's: 1)
 DEFAULT_STORAGE = "studies/journal.log"
@@ -452,7 +453,7 @@ class StudySetup:
     algo: str
     obs: str
     n_timesteps: int
-    seeds: int = SEEDS_PER_TRIAL
+    seeds: int | None = SEEDS_PER_TRIAL  # None: the study's own (SEEDS_PER_TRIAL for a new one)
     max_seconds: float | None = None  # of training per seed
     objective: str = OBJECTIVE
     space: str = "wide"  # SPACES: the algorithm's wide space, or the levers of the view's entry
@@ -660,11 +661,12 @@ def open_study(
     sampler: optuna.samplers.BaseSampler | None = None,
 ) -> tuple[optuna.Study, StudySetup]:
     """Create the study, or join it; refuse one made for another setup. Returns the study and its
-    setup as recorded: what ``setup`` leaves to the study (``reports_per_seed`` None: the study's
-    own, ``REPORTS_PER_SEED`` for a new one) and what an older tune.py's study did not record (its
-    first seed: its trials'; a wide study's base entry) come from the setup read. ``setup`` None: a
-    report, on the study's own setup, which writes nothing. An entry study (``--space entry``)
-    whose trials include no baseline gets it queued: the entry as it is.
+    setup as recorded: what ``setup`` leaves to the study (``seeds`` or ``reports_per_seed`` None:
+    the study's own, ``SEEDS_PER_TRIAL`` or ``REPORTS_PER_SEED`` for a new one) and what an older
+    tune.py's study did not record (its first seed: its trials'; a wide study's base entry) come
+    from the setup read. ``setup`` None: a report, on the study's own setup, which writes nothing.
+    An entry study (``--space entry``) whose trials include no baseline gets it queued: the entry
+    as it is.
 
     Only the process that creates the study records its setup. One that joins a study without a
     setup and without trials waits ``SETUP_WAIT`` seconds for its creator's (a worker started at the
@@ -695,7 +697,11 @@ def open_study(
             raise TuneError(
                 f"study {name!r} exists, with trials, but was not made by tune.py: pick another --study-name"
             )
-        own = replace(setup, reports_per_seed=setup.reports_per_seed or REPORTS_PER_SEED)
+        own = replace(
+            setup,
+            seeds=setup.seeds or SEEDS_PER_TRIAL,
+            reports_per_seed=setup.reports_per_seed or REPORTS_PER_SEED,
+        )
         study.set_user_attr("setup", asdict(own))
     else:
         filled = dict(stored)  # an older tune.py's study: what it did not record
@@ -705,7 +711,11 @@ def open_study(
             filled["entry"] = setup.entry  # the base of its trials from now on
         own = StudySetup.stored(filled)
         if setup is not None:
-            wanted = replace(setup, reports_per_seed=setup.reports_per_seed or own.reports_per_seed)
+            wanted = replace(
+                setup,
+                seeds=setup.seeds or own.seeds,
+                reports_per_seed=setup.reports_per_seed or own.reports_per_seed,
+            )
             if asdict(own) != asdict(wanted):
                 raise TuneError(
                     f"study {name!r} exists with a different setup: "
@@ -925,8 +935,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--seeds-per-trial",
         type=int,
-        default=SEEDS_PER_TRIAL,
-        help=f"runs per trial, seeds --seed, --seed+1, ... (default {SEEDS_PER_TRIAL})",
+        default=None,
+        help=f"runs per trial, seeds --seed, --seed+1, ... (default: the study's own; {SEEDS_PER_TRIAL} for "
+        "a new study)",
     )
     p.add_argument(
         "--max-minutes", type=float, default=None, help="training minutes per run of a trial (default: none)"
@@ -1004,7 +1015,7 @@ def check_args(args: argparse.Namespace) -> StudySetup:
         if getattr(args, flag) < 0:
             raise TuneError(f"--{flag.replace('_', '-')} {getattr(args, flag)}: must be >= 0")
     for flag in ("n_timesteps", "heartbeat_interval", "seeds_per_trial"):
-        if getattr(args, flag) <= 0:
+        if getattr(args, flag) is not None and getattr(args, flag) <= 0:
             raise TuneError(f"--{flag.replace('_', '-')} {getattr(args, flag)}: must be > 0")
     for flag in ("grace_period", "max_minutes", "reports_per_seed"):
         value = getattr(args, flag)
@@ -1019,10 +1030,10 @@ def check_args(args: argparse.Namespace) -> StudySetup:
             check_output(path, flag, files=("study.json",) if flag == "--out" else ())
         except ValueError as e:
             raise TuneError(str(e)) from None
-    if args.seed + args.seeds_per_trial - 1 > MAX_SEED:
+    seeds = args.seeds_per_trial or SEEDS_PER_TRIAL  # at most a new study's
+    if args.seed + seeds - 1 > MAX_SEED:
         raise TuneError(
-            f"--seed {args.seed} with --seeds-per-trial {args.seeds_per_trial}: a trial's last seed "
-            f"must be <= {MAX_SEED}"
+            f"--seed {args.seed} with --seeds-per-trial {seeds}: a trial's last seed must be <= {MAX_SEED}"
         )
     name = args.study_name
     if name is not None and (not name or Path(name).name != name or name in (".", "..") or "\\" in name):

@@ -44,7 +44,7 @@ from .conftest import service_missing
 ROOT = Path(__file__).resolve().parents[1]
 PG_URL = os.environ.get("TUNE_TEST_POSTGRES", "postgresql://postgres@127.0.0.1:5432/test")
 BUDGET = 300  # timesteps per trial
-FAST = ["--n-timesteps", str(BUDGET), "--no-progress-bar"]
+FAST = ["--n-timesteps", str(BUDGET), "--no-progress-bar", "--seeds-per-trial", "2"]  # 2: quick, yet a mean
 ONE_SEED = ["--seeds-per-trial", "1"]  # where the test is not about the mean over a trial's seeds
 
 
@@ -623,19 +623,22 @@ def test_the_pruner_stops_a_trial_within_its_first_seed(tmp_path, monkeypatch):
     budget = 2000  # timesteps: 1,000 court steps, episodes of every court by the first report
     summary = tuning.main(["--n-trials", "1", "--n-timesteps", str(budget), "--no-progress-bar"])
     assert summary["setup"]["reports_per_seed"] == tuning.REPORTS_PER_SEED == 4  # a new study's
+    assert summary["setup"]["seeds"] == tuning.SEEDS_PER_TRIAL == 5  # a new study's
     (trial,) = load(tmp_path, summary).trials
     assert trial.state == TrialState.PRUNED and list(trial.intermediate_values) == [1]
-    assert trial.user_attrs["pruned"].startswith("pruned at 1/4 of seed 1/2")
+    assert trial.user_attrs["pruned"].startswith("pruned at 1/4 of seed 1/5")
     assert "runs" not in trial.user_attrs  # no seed finished
     with open(tmp_path / "studies" / summary["study"] / "trials" / "0-seed0.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    # the seed, as it stood at the report, costed as if it ended there; the second at the most
+    # the seed, as it stood at the report, costed as if it ended there; the four others at the most
     setup = tuning.StudySetup("shared", "td3", "local", budget, reports_per_seed=4)
     tracker = ScoreTracker()
     for row in rows:
         tracker.add(float(row["score"]))
     b = setup.budget_court_steps()
-    assert trial.intermediate_values[1] == pytest.approx((setup.cost(None, tracker.best_mean) + 2 * b) / 2)
+    assert trial.intermediate_values[1] == pytest.approx(
+        (setup.cost(None, tracker.best_mean) + 4 * 2 * b) / 5
+    )
     # stopped at a quarter: the first VecEnv step at or past 500 timesteps, 2 rows a court step
     width = 2 * trial.params["n_courts"]
     assert rows and int(rows[-1]["steps"]) <= math.ceil(budget / 4 / width) * width / 2
@@ -937,6 +940,27 @@ def test_a_study_keeps_its_reports_per_seed_and_an_older_one_reports_once_a_seed
     assert summary["setup"]["reports_per_seed"] == 2
     (trial,) = optuna.load_study(study_name="two", storage=storage).trials
     assert list(trial.intermediate_values) == [1, 2]
+
+
+def test_a_study_keeps_its_seeds_per_trial(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    storage = storages.open_storage(tuning.DEFAULT_STORAGE)
+    entry = tuning.project_entry("shared", "td3")
+    tuning.open_study(
+        storage, "two", tuning.StudySetup("shared", "td3", "local", BUDGET, 2, entry=entry, seed=0)
+    )
+    argv = ["--study-name", "two", "--n-trials", "1", "--pruner", "none", "--n-timesteps", str(BUDGET)]
+    argv += ["--no-progress-bar"]
+    summary = tuning.main(argv)  # no flag: the study's own 2 seeds, not a new study's 5
+    assert summary["setup"]["seeds"] == 2
+    (trial,) = load(tmp_path, summary).trials
+    assert [r["seed"] for r in trial.user_attrs["runs"]] == [0, 1]
+    with pytest.raises(SystemExit) as e:
+        tuning.main([*argv, "--seeds-per-trial", "5"])
+    assert "seeds=2 (not 5)" in str(e.value.code)
+    with pytest.raises(SystemExit) as e:
+        tuning.main([*argv, "--seeds-per-trial", "0"])
+    assert "--seeds-per-trial 0: must be > 0" in str(e.value.code)
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
