@@ -355,3 +355,10 @@ def test_cpu_keeps_one_groups_runs_and_an_unknown_group_is_refused_naming_the_gr
     with pytest.raises(SystemExit):
         levers.main(["slow", "--out", str(tmp_path), "--cpu", "AMD EPYC"])
     assert "--cpu goes with --report, --rank or --power" in capsys.readouterr().err
+
+
+def test_the_default_variant_is_the_entry_make_train_trains():
+    """course-episode200-tau005 is the default's row of the ablation: the shared view's zoo entry."""
+    overrides = dict(levers.VARIANTS["course-episode200-tau005"])
+    base = levers.base_entry(entry=overrides.pop("entry"))
+    assert {**base, **overrides} == levers.base_entry()  # base_entry(): TennisShared-v0 of ddpg.yml
