@@ -144,6 +144,9 @@ VARIANTS: dict[str, dict[str, Any]] = {
     ),
     "course-episode200-tau005-lr4e4": course(callback=EPISODE200, tau=0.005, learning_rate=4e-4),
     "course-episode200-tau005-lr8e4": course(callback=EPISODE200, tau=0.005, learning_rate=8e-4),
+    # ... and the first 2,000 timesteps (1,000 court steps, about 50 episodes) played at random
+    # (SB3's learning_starts: uniform actions), which hit the ball in about 1 episode of 5
+    "course-episode200-tau005-warmup2k": course(callback=EPISODE200, tau=0.005, learning_starts=2000),
     # study shared-ddpg-entry's trial 8 (docs/tuning.md), on seeds the study never saw
     "study-trial8": course(
         learning_rate=9.196549768176405e-05,
