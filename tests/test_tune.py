@@ -1050,7 +1050,7 @@ def test_a_journal_trial_whose_worker_was_killed_is_failed_and_redone(tmp_path, 
     becomes FAIL when the next worker starts, which runs its copy first."""
     monkeypatch.chdir(tmp_path)
     storage = storages.open_storage(tuning.DEFAULT_STORAGE)
-    study, _ = tuning.open_study(storage, "s", tuning.StudySetup("shared", "td3", "local", BUDGET))
+    study, _ = tuning.open_study(storage, "s", tuning.StudySetup("shared", "td3", "local", BUDGET, seeds=2))
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
     killed = study.ask()
