@@ -147,6 +147,17 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # ... and the first 2,000 timesteps (1,000 court steps, about 50 episodes) played at random
     # (SB3's learning_starts: uniform actions), which hit the ball in about 1 episode of 5
     "course-episode200-tau005-warmup2k": course(callback=EPISODE200, tau=0.005, learning_starts=2000),
+    # ... and for the slow seeds' plateau (one or two hits an episode for 200 episodes): half as many
+    # updates again an episode; twice the noise (and its drift towards the net and up); twice the units
+    "course-episode300-tau005": course(
+        callback=[*noise(**COURSE_NOISE), per_episode(300, max_per_step=48)], tau=0.005
+    ),
+    "course-episode200-tau005-sigma02": course(
+        callback=[*noise(**{**COURSE_NOISE, "sigma": 0.2}), per_episode(200)], tau=0.005
+    ),
+    "course-episode200-tau005-net256": course(
+        callback=EPISODE200, tau=0.005, policy_kwargs="dict(net_arch=[256, 256], norm='batch')"
+    ),
     # study shared-ddpg-entry's trial 8 (docs/tuning.md), on seeds the study never saw
     "study-trial8": course(
         learning_rate=9.196549768176405e-05,
