@@ -68,6 +68,9 @@ REBUILT_ITEMS = (
     "lr_schedule",
     *(f"{net}_batch_norm_stats{t}" for net in ("actor", "critic") for t in ("", "_target")),
 )
+# SB3's warning (its _setup_model) for n_steps beside a replay_buffer_class: moot where that class
+# is its NStepReplayBuffer, set up with those n_steps
+N_STEPS_IGNORED_WARNING = r"`n_steps=\d+` is ignored because a custom"
 # where the classes a model is made of live: imported before a file is read, since a file's own
 # names are only looked up in modules imported already, never imported
 MODEL_MODULES = (
@@ -412,7 +415,7 @@ def load_model(algo_class: type, path: str | Path, **kwargs: Any) -> Any:
         if isinstance(buffer_class, type) and issubclass(buffer_class, NStepReplayBuffer):
             # SB3 set this class up from n_steps when the model was made, and load restores its
             # replay_buffer_kwargs (n_steps, gamma): its "n_steps is ignored" warning is moot here
-            warnings.filterwarnings("ignore", message=r"`n_steps=\d+` is ignored because a custom")
+            warnings.filterwarnings("ignore", message=N_STEPS_IGNORED_WARNING)
         return algo_class.load(path, custom_objects=objects, **kwargs)
 
 

@@ -341,7 +341,7 @@ def test_cpu_keeps_one_groups_runs_and_an_unknown_group_is_refused_naming_the_gr
             ):
                 row = {"variant": variant, "seed": str(s), "solved_at": "100", "episodes": "100",
                        "env_steps": str(base + shift + 1000 * s), "gradient_steps": "9", "wall_clock": "60",
-                           "machine": machine}  # fmt: skip
+                       "machine": machine}  # fmt: skip
                 levers.append_row(tmp_path / "levers.csv", row)
     levers.main(["--rank", "slow", "fast", "--out", str(tmp_path), "--cpu", "AMD EPYC"])
     text = capsys.readouterr().out

@@ -963,6 +963,24 @@ def test_a_study_keeps_its_seeds_per_trial(tmp_path, monkeypatch):
     assert "--seeds-per-trial 0: must be > 0" in str(e.value.code)
 
 
+def test_the_last_seed_is_checked_against_the_studys_own_seeds_per_trial(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    storage = storages.open_storage(tuning.DEFAULT_STORAGE)
+    last = 2**31 - 1
+    argv = ["--n-trials", "1", "--n-timesteps", str(BUDGET), "--no-progress-bar"]
+    with pytest.raises(SystemExit) as e:  # a new study: 5 seeds, the last past MAX_SEED
+        tuning.main([*argv, "--study-name", "new", "--seed", str(last - 3)])
+    assert f"--seed {last - 3} with 5 seeds per trial: a trial's last seed must be <= {last}" in str(
+        e.value.code
+    )
+    assert "new" not in optuna.get_all_study_names(storage)  # the refused study is not kept
+    entry = tuning.project_entry("shared", "td3")
+    two = tuning.StudySetup("shared", "td3", "local", BUDGET, 2, entry=entry, seed=last - 1)
+    tuning.open_study(storage, "two", two)  # its 2 seeds end at MAX_SEED
+    summary = tuning.main(["--study-name", "two", "--n-trials", "0", "--seed", str(last - 1)])
+    assert summary["setup"]["seeds"] == 2 and summary["setup"]["seed"] == last - 1
+
+
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_an_interrupted_study_exits_with_the_signals_code(signum, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)

@@ -18,6 +18,7 @@ from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
 from sb3_tennis.maddpg.policies import MADDPGPolicy, check_split
+from sb3_tennis.safeload import N_STEPS_IGNORED_WARNING
 
 
 class MultiAgentReplayBuffer(ReplayBuffer):
@@ -255,7 +256,7 @@ class MADDPG(TD3):
         if self.n_steps != 1:  # the buffer computes them (and refuses a bad n_steps): SB3's warning is moot
             self.replay_buffer_kwargs.update(n_steps=self.n_steps, gamma=self.gamma)
         with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message=r"`n_steps=\d+` is ignored because a custom")
+            warnings.filterwarnings("ignore", message=N_STEPS_IGNORED_WARNING)
             super()._setup_model()
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
