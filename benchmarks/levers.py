@@ -158,6 +158,11 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "course-episode200-tau005-net256": course(
         callback=EPISODE200, tau=0.005, policy_kwargs="dict(net_arch=[256, 256], norm='batch')"
     ),
+    # ... and at most 8 updates a court step (not 32): fewer on the short episodes before the first
+    # hits (200 updates of an episode of 15 court steps drawn from a buffer of a few hundred)
+    "course-episode200-tau005-max8": course(
+        callback=[*noise(**COURSE_NOISE), per_episode(200, max_per_step=8)], tau=0.005
+    ),
     # study shared-ddpg-entry's trial 8 (docs/tuning.md), on seeds the study never saw
     "study-trial8": course(
         learning_rate=9.196549768176405e-05,
