@@ -163,6 +163,9 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "course-episode200-tau005-max8": course(
         callback=[*noise(**COURSE_NOISE), per_episode(200, max_per_step=8)], tau=0.005
     ),
+    "course-episode200-tau005-max4": course(
+        callback=[*noise(**COURSE_NOISE), per_episode(200, max_per_step=4)], tau=0.005
+    ),
     # study shared-ddpg-entry's trial 8 (docs/tuning.md), on seeds the study never saw
     "study-trial8": course(
         learning_rate=9.196549768176405e-05,
