@@ -654,6 +654,14 @@ def sampler_seed(seed: int) -> int:
     return int(np.random.SeedSequence([seed, os.getpid()]).generate_state(1)[0])
 
 
+def check_last_seed(seed: int, seeds: int) -> None:
+    """Refuse trials of ``seeds`` seeds from ``seed`` whose last seed would pass ``MAX_SEED``."""
+    if seed + seeds - 1 > MAX_SEED:
+        raise TuneError(
+            f"--seed {seed} with {seeds} seeds per trial: a trial's last seed must be <= {MAX_SEED}"
+        )
+
+
 def open_study(
     storage: optuna.storages.BaseStorage,
     name: str,
@@ -702,13 +710,13 @@ def open_study(
             seeds=setup.seeds or SEEDS_PER_TRIAL,
             reports_per_seed=setup.reports_per_seed or REPORTS_PER_SEED,
         )
-        if own.seed is not None and own.seed + own.seeds - 1 > MAX_SEED:
-            if created:  # refused: nothing of it is kept
-                optuna.delete_study(study_name=name, storage=storage)
-            raise TuneError(
-                f"--seed {own.seed} with {own.seeds} seeds per trial: "
-                f"a trial's last seed must be <= {MAX_SEED}"
-            )
+        if own.seed is not None:
+            try:
+                check_last_seed(own.seed, own.seeds)
+            except TuneError:
+                if created:  # refused: nothing of it is kept
+                    optuna.delete_study(study_name=name, storage=storage)
+                raise
         study.set_user_attr("setup", asdict(own))
     else:
         filled = dict(stored)  # an older tune.py's study: what it did not record
@@ -1037,12 +1045,8 @@ def check_args(args: argparse.Namespace) -> StudySetup:
             check_output(path, flag, files=("study.json",) if flag == "--out" else ())
         except ValueError as e:
             raise TuneError(str(e)) from None
-    # without the flag, the seeds are the study's own: a new study's are checked as it is made
-    if args.seeds_per_trial and args.seed + args.seeds_per_trial - 1 > MAX_SEED:
-        raise TuneError(
-            f"--seed {args.seed} with --seeds-per-trial {args.seeds_per_trial}: "
-            f"a trial's last seed must be <= {MAX_SEED}"
-        )
+    if args.seeds_per_trial:  # without the flag, the study's own: a new study's are checked as it is made
+        check_last_seed(args.seed, args.seeds_per_trial)
     name = args.study_name
     if name is not None and (not name or Path(name).name != name or name in (".", "..") or "\\" in name):
         raise TuneError(
